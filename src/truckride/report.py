@@ -777,7 +777,8 @@ def _conclusion(data) -> list[str]:
     if trade:
         out.append(f"Best {comfort_name} on each Pareto front without a worse value of the other quantity "
                    "than the baseline's: " + "; ".join(trade) + ".")
-    return out
+    from truckride.verification import report_summary
+    return out + report_summary(data)
 
 
 def _section_problem(data) -> Section:
@@ -1306,7 +1307,8 @@ def write_report(results_dir: str | Path, title: str | None = None) -> tuple[Pat
     md = [f"# {title}", ""]
     if warning:
         md += ["> **No feasible design.** " + warning, ""]
-    md += [f"> **Warning.** {w}" for w in warnings] + ([""] if warnings else [])
+    for w in warnings:   # one quote block each: consecutive quote lines would run together
+        md += [f"> **Warning.** {w}", ""]
     if desc:
         md += [desc, ""]
     md += ["**Conclusion.** " + " ".join(conclusion), ""]

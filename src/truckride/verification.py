@@ -242,17 +242,93 @@ def _read(d: Path, name: str) -> pd.DataFrame | None:
     return df if len(df) else None
 
 
-def report_flags(data) -> list[str]:
-    """Warning lines for the top of the report (from ``verification/verification.json``)."""
+#: A chosen design whose time-domain VDV or peak acceleration over an event exceeds the
+#: baseline's by more than this share is flagged: the 1 % discretisation bound
+#: (:data:`DISCRETISATION_TOL`) and a margin for the events' sensitivity to phase.
+EVENT_WORSE_TOL = 0.05
+#: The linear model's predicted a_w improvement is flagged as not holding when the nonlinear
+#: simulation keeps less than this share of it on a scenario road.
+KEPT_SHARE_FLAG = 0.5
+
+
+def _pairs(df: pd.DataFrame | None, key: str) -> pd.DataFrame | None:
+    """Baseline and chosen rows side by side (columns suffixed ``_b`` and ``_c``), by ``key``."""
+    if df is None or not {"baseline", "chosen"} <= set(df["design"]):
+        return None
+    b = df[df["design"] == "baseline"].set_index(key)
+    c = df[df["design"] == "chosen"].set_index(key)
+    return b.merge(c, left_index=True, right_index=True, suffixes=("_b", "_c"))
+
+
+def findings(d: Path) -> tuple[list[str], list[str]]:
+    """What the time-domain check says about the chosen design against the baseline.
+
+    Parameters
+    ----------
+    d : Path
+        The results' ``verification/`` folder.
+
+    Returns
+    -------
+    summary : list of str
+        Sentences for the report's conclusion: the seat a_w change on the scenario roads,
+        linear against nonlinear, and the events.
+    warnings : list of str
+        Lines for the top of the report: new end-stop contacts, events where the chosen design
+        is worse than the baseline, roads where less than :data:`KEPT_SHARE_FLAG` of the linear
+        improvement survives.
+    """
     import json
+    summary, warnings = [], []
     try:
-        info = json.loads((Path(data["dir"]) / "verification" / "verification.json").read_text())
+        info = json.loads((d / "verification.json").read_text())
     except (OSError, ValueError):
-        return []
+        return summary, warnings
     fl = info.get("flags") or []
-    if not fl:
-        return []
-    return ["End stops: the chosen design hits an end stop where the baseline does not: " + "; ".join(fl) + "."]
+    if fl:
+        warnings.append("End stops: the chosen design hits an end stop where the baseline does not: "
+                        + "; ".join(fl) + ".")
+    roads = _pairs(_read(d, "roads.csv"), "scenario")
+    if roads is not None and len(roads):
+        lin = roads["aw_linear_c"] / roads["aw_linear_b"] - 1.0
+        non = roads["aw_nonlinear_c"] / roads["aw_nonlinear_b"] - 1.0
+
+        def span(x):
+            lo, hi = 100 * x.min(), 100 * x.max()
+            return f"{lo:+.0f} %" if abs(hi - lo) < 0.5 else f"{lo:+.0f} % to {hi:+.0f} %"
+        summary.append(f"In the time domain with the nonlinear elements the chosen design changes seat a_w by "
+                       f"{span(non)} against the baseline on the scenario roads, where the linear model "
+                       f"predicts {span(lin)}.")
+        lost = [(sc, l, n) for sc, l, n in zip(roads.index, lin, non) if l < 0 and n > KEPT_SHARE_FLAG * l]
+        if lost:
+            warnings.append("Nonlinear hardware: less than half of the predicted seat a_w improvement survives "
+                            "the time-domain check on " + "; ".join(
+                                f"{sc} ({100 * n:+.0f} % against {100 * l:+.0f} % linear)" for sc, l, n in lost)
+                            + ". Check the end stops, damper laws and seat friction of the vehicle file.")
+    events = _pairs(_read(d, "events.csv"), "case")
+    if events is not None and len(events):
+        worse = [(case, r) for case, r in events.iterrows()
+                 if r["vdv_c"] > (1 + EVENT_WORSE_TOL) * r["vdv_b"]
+                 or r["peak_acc_c"] > (1 + EVENT_WORSE_TOL) * r["peak_acc_b"]]
+        better = len(events) - len(worse)
+        summary.append(f"Over the standard events it is better than or within {EVENT_WORSE_TOL:.0%} of the "
+                       f"baseline on {better} of {len(events)}" + (" (VDV and peak seat acceleration)." if not worse
+                                                                  else ", worse on " + "; ".join(case for case, _ in worse) + "."))
+        if worse:
+            warnings.append("Events: the chosen design is worse than the baseline on " + "; ".join(
+                f"{case} (VDV {r['vdv_c']:.3g} against {r['vdv_b']:.3g} m/s^1.75, peak seat acceleration "
+                f"{r['peak_acc_c']:.3g} against {r['peak_acc_b']:.3g} m/s²)" for case, r in worse) + ".")
+    return summary, warnings
+
+
+def report_flags(data) -> list[str]:
+    """Warning lines for the top of the report (from the ``verification/`` files)."""
+    return findings(Path(data["dir"]) / "verification")[1]
+
+
+def report_summary(data) -> list[str]:
+    """Sentences for the report's conclusion (from the ``verification/`` files)."""
+    return findings(Path(data["dir"]) / "verification")[0]
 
 
 def report_section(data):

@@ -145,6 +145,22 @@ def _table(fld: str, xs, ys, x_name: str, y_name: str) -> tuple[np.ndarray, np.n
     return x, y
 
 
+def _check_law_keys(d, fld: str, kinds: dict[str, tuple[str, ...]]) -> None:
+    """Refuse a law table without a known ``kind``, with a key its kind does not take, or (for
+    ``kind = "table"``) without every column of the table."""
+    if not isinstance(d, dict) or "kind" not in d:
+        raise ParameterError(fld, d, "a table with kind = " + " or ".join(f'"{k}"' for k in kinds))
+    if d["kind"] not in kinds:
+        raise unknown_name_error(f"{fld}.kind", d["kind"], kinds)
+    for key in d:
+        if key not in kinds[d["kind"]]:
+            raise unknown_name_error(f"{fld} key", key, kinds[d["kind"]])
+    if d["kind"] == "table":
+        for key in kinds["table"][1:]:
+            if key not in d:
+                raise ParameterError(f"{fld}.{key}", None, "is missing")
+
+
 @dataclass(frozen=True)
 class StopLaw:
     """Force (N, >= 0) of an end stop against its penetration p (m, >= 0).
@@ -161,18 +177,9 @@ class StopLaw:
 
     @classmethod
     def parse(cls, d, fld: str) -> StopLaw:
-        if not isinstance(d, dict) or "kind" not in d:
-            raise ParameterError(fld, d, 'a table with kind = "table" or "progressive"')
         kinds = {"table": ("kind", "penetration", "force"), "progressive": ("kind", "stiffness", "cubic")}
-        if d["kind"] not in kinds:
-            raise unknown_name_error(f"{fld}.kind", d["kind"], kinds)
-        for key in d:
-            if key not in kinds[d["kind"]]:
-                raise unknown_name_error(f"{fld} key", key, kinds[d["kind"]])
+        _check_law_keys(d, fld, kinds)
         if d["kind"] == "table":
-            for key in ("penetration", "force"):
-                if key not in d:
-                    raise ParameterError(f"{fld}.{key}", None, "is missing")
             x, y = _table(fld, d["penetration"], d["force"], "penetration", "force")
             if y[-1] <= 0:
                 raise ParameterError(f"{fld}.force", d["force"], "must rise above 0")
@@ -226,20 +233,11 @@ class DamperLaw:
 
     @classmethod
     def parse(cls, d, fld: str) -> DamperLaw:
-        if not isinstance(d, dict) or "kind" not in d:
-            raise ParameterError(fld, d, 'a table with kind = "table" or "bilinear"')
         kinds = {"table": ("kind", "compression_velocity", "compression_force", "rebound_velocity",
                            "rebound_force"),
                  "bilinear": ("kind", "ratio", "knee_velocity", "high_speed_factor")}
-        if d["kind"] not in kinds:
-            raise unknown_name_error(f"{fld}.kind", d["kind"], kinds)
-        for key in d:
-            if key not in kinds[d["kind"]]:
-                raise unknown_name_error(f"{fld} key", key, kinds[d["kind"]])
+        _check_law_keys(d, fld, kinds)
         if d["kind"] == "table":
-            for key in kinds["table"][1:]:
-                if key not in d:
-                    raise ParameterError(f"{fld}.{key}", None, "is missing")
             c = _table(f"{fld}.compression", d["compression_velocity"], d["compression_force"], "velocity", "force")
             r = _table(f"{fld}.rebound", d["rebound_velocity"], d["rebound_force"], "velocity", "force")
             return cls("table", (tuple(c[0]), tuple(c[1])), (tuple(r[0]), tuple(r[1])))

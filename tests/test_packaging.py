@@ -1,4 +1,5 @@
 """The installed package: a wheel built from the source tree runs `truckride demo` from any folder."""
+import json
 import os
 import shutil
 import subprocess
@@ -56,6 +57,14 @@ def test_wheel_installs_into_a_fresh_venv_and_the_demo_runs_anywhere(tmp_path):
     results = work / "truckride-results" / "default_study_quick"
     assert (results / "report.html").is_file() and (results / "study.json").is_file()
     assert "default_study: baseline objective" in demo.stdout
+    # The demo's time-domain verification ran from the installed package.
+    assert (results / "verification" / "events.csv").is_file()
+    # The time-domain command, with an event, from the same install.
+    sim = subprocess.run([str(exe), "simulate", "--event", "half_sine:position=5,height=0.05,length=3.7",
+                          "--length", "40", "--speed", "30", "--json"], capture_output=True, text=True,
+                         cwd=work, env=env, timeout=600)
+    assert sim.returncode == 0, sim.stderr[-2000:]
+    assert json.loads(sim.stdout)["shock"]["seat"]["VDV"] > 0
     # The packaged study is the repository's file.
     packaged = subprocess.run([str(py), "-c", "from truckride.study import packaged_study; "
                                "print(packaged_study('default_study').read_text())"],

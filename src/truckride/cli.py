@@ -225,7 +225,8 @@ def cmd_simulate(args) -> int:
             f"random road {psd.name} over {args.length:g} m (seed {args.seed})"
     r = simulate_nonlinear(vehicle, road, args.speed, linear=args.linear, tyre_lift_off=not args.linear)
     if args.out:
-        r.signals.to_csv(args.out)
+        from truckride.runlock import to_csv_atomic
+        to_csv_atomic(r.signals, args.out)
     rows = {}
     for loc in r.weighted.columns:
         sh = r.shock(loc)

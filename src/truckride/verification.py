@@ -38,6 +38,7 @@ from truckride.errors import ParameterError, unknown_name_error
 from truckride.nonlinear import simulate_nonlinear
 from truckride.profiles import Event, EventRoad, synthesised_input
 from truckride.provenance import write_json
+from truckride.runlock import to_csv_atomic
 from truckride.response import ride
 
 #: The standard events. The hump is TRRL's 3.7 m round-top road hump, 0.1 m high (Watts,
@@ -218,11 +219,11 @@ def run_stage(problem, designs: dict, section, out_dir: Path, quick: bool = Fals
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     roads, events, impacts, hist = verify(problem, designs, opts, progress)
-    roads.to_csv(out_dir / "roads.csv", index=False)
-    events.to_csv(out_dir / "events.csv", index=False)
-    impacts.to_csv(out_dir / "impacts.csv", index=False)
+    to_csv_atomic(roads, out_dir / "roads.csv", index=False)
+    to_csv_atomic(events, out_dir / "events.csv", index=False)
+    to_csv_atomic(impacts, out_dir / "impacts.csv", index=False)
     if hist is not None:
-        hist.to_csv(out_dir / "worst_event.csv", index=False)
+        to_csv_atomic(hist, out_dir / "worst_event.csv", index=False)
     fl = flags(impacts)
     cfg = {k: v for k, v in opts.items() if k != "events"}
     cfg["events"] = [{"name": e["name"], "speed_kmh": e["speed_kmh"], "kind": e["event"].kind,

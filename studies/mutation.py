@@ -39,6 +39,9 @@ from truckride.provenance import provenance, write_json  # noqa: E402
 
 SCRATCH = ROOT / "results" / "_scratch" / "mutation"
 REPORT = ROOT / "results" / "benchmarks" / "mutation.md"
+#: Each module's last result (statuses, survivors, wall time), kept with the report so that it
+#: can be rewritten, and a module rerun, on a fresh clone.
+STORE = ROOT / "results" / "benchmarks" / "mutation"
 
 #: Module -> the fast test files whose tests may kill its mutants (slow-marked tests excluded).
 MODULES: dict[str, list[str]] = {
@@ -47,7 +50,7 @@ MODULES: dict[str, list[str]] = {
     "response": ["tests/test_response.py", "tests/test_survivors.py", "tests/test_properties.py",
                  "tests/test_architecture.py"],
     "model": ["tests/test_model.py", "tests/test_properties.py", "tests/test_response.py"],
-    "limits": ["tests/test_limits.py"],
+    "limits": ["tests/test_limits.py", "tests/test_mutation_limits.py"],
     "pareto": ["tests/test_pareto.py", "tests/test_survivors.py"],
     "grid": ["tests/test_grid.py", "tests/test_crash_safety.py", "tests/test_survivors.py"],
     "design": ["tests/test_design.py", "tests/test_survivors.py"],
@@ -59,6 +62,10 @@ PHYSICS_FIRST = ("iso2631", "road", "response", "model", "limits", "pareto", "gr
 #: in "XX", which almost only rewords error messages and docstrings (the tests match messages
 #: by the field name they must contain, not by their wording).
 DISABLED = ("string",)
+
+#: Modules whose every mutant does not fit in a session: the functions mutated by default
+#: (``--all-functions`` for all), the ones whose bugs would change a result.
+SUBSETS: dict[str, list[str]] = {}
 
 #: Surviving mutants that cannot change any result, by mutant name, with the reason.
 EQUIVALENT: dict[str, str] = {
@@ -213,8 +220,11 @@ def collect_module(module: str, wall: float) -> dict:
             survivors.append({"name": name, "status": status, "line": _line_of(module, name, diff),
                               "diff": "\n".join(ln for ln in diff.splitlines()
                                                 if ln[:1] in "+-" and ln[:3] not in ("+++", "---"))})
+    functions_file = work / "functions.json"
     result = {"module": module, "wall_s": wall, "statuses": statuses, "survivors": survivors,
-              "tests": MODULES[module]}
+              "tests": MODULES[module],
+              "functions": json.loads(functions_file.read_text()) if functions_file.exists() else [],
+              "load_average": os.getloadavg()}
     (SCRATCH / f"{module}.json").write_text(json.dumps(result, indent=1))
     return result
 
@@ -223,7 +233,9 @@ def rerun_survivors(module: str) -> dict:
     """Run a module's surviving mutants again against the current tests (after new tests were
     written for them), in its scratch copy; mutmut adds the new tests to its coverage map."""
     work = SCRATCH / module
-    previous = json.loads((SCRATCH / f"{module}.json").read_text())
+    if not (work / "mutants").is_dir():
+        raise SystemExit(f"{module}: no finished run in {work} to rerun; run the module first")
+    previous = _load_results()[module]
     names = [s["name"] for s in previous["survivors"]]
     shutil.copytree(ROOT / "tests", work / "tests", dirs_exist_ok=True,
                     ignore=shutil.ignore_patterns("__pycache__", "*.pyc"))
@@ -251,26 +263,49 @@ def merge_rerun(previous: dict, rerun_result: dict, rerun_s: float) -> dict:
     return result
 
 
-def run_module(module: str) -> dict:
+def mutant_patterns(module: str, functions) -> list[str]:
+    """mutmut name patterns for some functions of a module: ``f`` for a function, ``C.m`` for a
+    method (``C.*`` for all of a class's)."""
+    out = []
+    for fn in functions:
+        if "." in fn:
+            cls, meth = fn.split(".", 1)
+            out.append(f"truckride.{module}.x\u01c1{cls}\u01c1{meth}__mutmut_*")
+        else:
+            out.append(f"truckride.{module}.x_{fn}__mutmut_*")
+    return out
+
+
+def run_module(module: str, functions=None) -> dict:
     work = _workdir(module)
+    patterns = mutant_patterns(module, functions) if functions else []
     t0 = time.perf_counter()
     with open(work / "mutmut.log", "w") as log:
-        _mutmut(work, "run", "--max-children", "1", log=log)
+        _mutmut(work, "run", "--max-children", "1", *patterns, log=log)
     wall = time.perf_counter() - t0
     (work / "wall_s.txt").write_text(f"{wall}\n")
+    (work / "functions.json").write_text(json.dumps(list(functions or [])))
     return collect_module(module, wall)
 
 
+def _load_results() -> dict[str, dict]:
+    """Each module's last result: the committed one, or a newer one of this checkout's runs."""
+    results = {p.stem: json.loads(p.read_text()) for p in sorted(STORE.glob("*.json"))}
+    results.update({p.stem: json.loads(p.read_text()) for p in sorted(SCRATCH.glob("*.json"))})
+    return results
+
+
 def _score(res: dict) -> dict:
-    counts: dict[str, int] = {}
-    for s in res["statuses"].values():
+    counts: dict[str, int] = dict(res.get("counts", {}))    # a result kept as counts only
+    for s in res.get("statuses", {}).values():
         counts[s] = counts.get(s, 0) + 1
+    n = sum(counts.values())
     killed = counts.get("killed", 0) + counts.get("timeout", 0)
     skipped = counts.get("skipped", 0) + counts.get("not checked", 0)
-    tested = len(res["statuses"]) - skipped
+    tested = n - skipped
     equivalent = sum(1 for s in res["survivors"] if s["name"] in EQUIVALENT)
     live = tested - equivalent
-    return {"mutants": len(res["statuses"]), "tested": tested, "killed": killed, "equivalent": equivalent,
+    return {"mutants": n, "tested": tested, "killed": killed, "equivalent": equivalent,
             "survived": tested - killed - equivalent,
             "score": 100.0 * killed / live if live else float("nan"), "counts": counts}
 
@@ -284,14 +319,14 @@ def write_report(results: dict[str, dict], out: Path) -> None:
              "with the reason. mutmut's string mutations (case changes, 'XX' wrapping) are switched off: "
              "they reword messages and docstrings. Wall times are with the machine's load average at "
              "10-14 from other work (2 cores), so a quiet machine is faster.", "",
-             "| module | mutants | killed | survived | equivalent | score | wall time | test files |",
-             "|---|---:|---:|---:|---:|---:|---:|---|"]
-    total = {"mutants": 0, "killed": 0, "survived": 0, "equivalent": 0, "wall": 0.0}
+             "| module | mutants | killed | survived | equivalent | score | wall time | load average | test files |",
+             "|---|---:|---:|---:|---:|---:|---:|---:|---|"]
+    total = {"tested": 0, "killed": 0, "survived": 0, "equivalent": 0, "wall": 0.0}
     for module in PHYSICS_FIRST:
         if module not in results:
             continue
         res, sc = results[module], _score(results[module])
-        total["mutants"] += sc["mutants"]
+        total["tested"] += sc["tested"]
         total["killed"] += sc["killed"]
         total["survived"] += sc["survived"]
         total["equivalent"] += sc["equivalent"]
@@ -304,13 +339,19 @@ def write_report(results: dict[str, dict], out: Path) -> None:
         killed = str(sc["killed"])
         if "first_run_killed" in res:
             killed += f" (first run {res['first_run_killed']})"
-        lines.append(f"| {module} | {sc['mutants']} | {killed} | {sc['survived']} | {sc['equivalent']} "
-                     f"| {sc['score']:.1f} % | {wall} | {tests} |")
+        load = res.get("load_average")
+        load = f"{load[1]:.1f}" if load else "10-14"       # the 5-minute load average at its end
+        mutants = str(sc["mutants"]) if not res.get("functions") else f"{sc['tested']} of {sc['mutants']}"
+        lines.append(f"| {module} | {mutants} | {killed} | {sc['survived']} | {sc['equivalent']} "
+                     f"| {sc['score']:.1f} % | {wall} | {load} | {tests} |")
     live = total["killed"] + total["survived"]
-    lines.append(f"| **all run** | {total['mutants']} | {total['killed']} | {total['survived']} "
+    lines.append(f"| **all run** | {total['tested']} | {total['killed']} | {total['survived']} "
                  f"| {total['equivalent']} | {100.0 * total['killed'] / live if live else float('nan'):.1f} % "
                  f"| {total['wall'] / 60:.1f} min | |")
     lines += [""] + [f"- {m}: {NOTES[m]}" for m in PHYSICS_FIRST if m in results and m in NOTES]
+    lines += [f"- {m}: only the mutants of {', '.join(f'`{f}`' for f in results[m]['functions'])} "
+              f"(`python studies/mutation.py {m} --functions {' '.join(results[m]['functions'])}`; "
+              f"`--all-functions` for all)." for m in PHYSICS_FIRST if results.get(m, {}).get("functions")]
     missing = [m for m in PHYSICS_FIRST if m not in results]
     fits, acc = [], 0.0
     for m in PHYSICS_FIRST:
@@ -360,6 +401,10 @@ def main(argv=None) -> int:
                     help="run the modules' surviving mutants again against the current tests")
     ap.add_argument("--collect-only", action="store_true",
                     help="re-read the modules' finished mutmut runs (after editing EQUIVALENT)")
+    ap.add_argument("--functions", nargs="+", metavar="NAME",
+                    help="mutate only these functions (f, or C.m for a method, C.* for a class); "
+                         "default: the module's SUBSETS entry, if any")
+    ap.add_argument("--all-functions", action="store_true", help="ignore SUBSETS: every function")
     args = ap.parse_args(argv)
     modules = args.modules or list(PHYSICS_FIRST)
     for m in modules:
@@ -373,12 +418,16 @@ def main(argv=None) -> int:
             elif args.rerun_survivors:
                 res = rerun_survivors(m)
             else:
-                res = run_module(m)
+                res = run_module(m, args.functions or SUBSETS.get(m) if not args.all_functions else None)
             sc = _score(res)
             print(f"{m}: {sc['killed']}/{sc['tested']} killed, {len(res['survivors'])} left, "
                   f"{res['wall_s']:.0f} s", flush=True)
-    results = {p.stem: json.loads(p.read_text()) for p in SCRATCH.glob("*.json")}
+    results = _load_results()
     write_report(results, args.out)
+    if args.out == REPORT:           # the committed report: keep the results it was written from
+        STORE.mkdir(parents=True, exist_ok=True)
+        for m, res in results.items():
+            write_json(STORE / f"{m}.json", res)
     return 0
 
 

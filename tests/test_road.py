@@ -256,6 +256,7 @@ BAD_INPUTS = [
     (lambda: R.iso8608(3), "road_class", 3, "one of the ISO 8608 classes A-H"),
     (lambda: R.custom_road(1e-6, 2.0, name="  "), "road.name", "  ", "a non-empty string"),
     (lambda: R.profile_time_series(None, 10.0), "profile", "NoneType", "a RoadProfile from synthesize_profile"),
+    (lambda: R.profile_time_series([0.0, 1.0], 10.0), "profile", "list", "a RoadProfile from synthesize_profile"),
     (lambda: R.synthesize_profile("pasture", 100.0, 0.1, seed=1.5), "seed", 1.5, "a non-negative integer"),
     (lambda: R.synthesize_profile("pasture", 100.0, 0.1, seed="x"), "seed", "x", "a non-negative integer"),
     (lambda: R.synthesize_profile("pasture", 1.0, 0.1), "length", 1.0, "at least 16 * spacing = 1.6 m"),

@@ -47,9 +47,10 @@ STORE = ROOT / "results" / "benchmarks" / "mutation"
 MODULES: dict[str, list[str]] = {
     "iso2631": ["tests/test_iso2631.py", "tests/test_survivors.py"],
     "road": ["tests/test_road.py", "tests/test_survivors.py"],
-    "response": ["tests/test_response.py", "tests/test_survivors.py", "tests/test_properties.py",
+    "response": ["tests/test_response.py", "tests/test_mutation_response.py", "tests/test_survivors.py", "tests/test_properties.py",
                  "tests/test_architecture.py"],
-    "model": ["tests/test_model.py", "tests/test_properties.py", "tests/test_response.py"],
+    "model": ["tests/test_model.py", "tests/test_mutation_model.py", "tests/test_heights.py",
+              "tests/test_properties.py", "tests/test_response.py"],
     "limits": ["tests/test_limits.py", "tests/test_mutation_limits.py"],
     "pareto": ["tests/test_pareto.py", "tests/test_survivors.py"],
     "grid": ["tests/test_grid.py", "tests/test_crash_safety.py", "tests/test_survivors.py"],
@@ -57,6 +58,18 @@ MODULES: dict[str, list[str]] = {
     "nlp": ["tests/test_nlp.py", "tests/test_survivors.py"],
 }
 PHYSICS_FIRST = ("iso2631", "road", "response", "model", "limits", "pareto", "grid", "design", "nlp")
+
+#: Tests left out of every module's runs: they start worker processes (loky, dask). loky keeps
+#: idle workers for 300 s as children of the process that started them, and when one started
+#: in mutmut's own test runs exits, mutmut's wait for its next mutant process gets that pid
+#: and stops with a KeyError (mutmut 3.10, workers/isolation.py). The tables they compare,
+#: serial against parallel, are also compared by tests that stay.
+DESELECT = (
+    "tests/test_properties.py::test_grid_table_independent_of_chunk_size_and_workers",
+    "tests/test_grid.py::test_dask_cluster_loky_and_sequential_give_identical_tables",
+    "tests/test_nlp.py::test_default_problem_multistart_in_processes_beats_grid",
+    "tests/test_nlp.py::test_parallel_starts_equal_serial",
+)
 
 #: mutmut mutation types left out: the string ones change string literals' case or wrap them
 #: in "XX", which almost only rewords error messages and docstrings (the tests match messages
@@ -131,11 +144,12 @@ STATUS = re.compile(r"^\s*(\S+): (.+)$")
 
 def _config(module: str) -> str:
     tests = ", ".join(json.dumps(t) for t in MODULES[module])
+    deselect = "".join(f', "--deselect", {json.dumps(t)}' for t in DESELECT)
     return f"""[tool.mutmut]
 source_paths = ["src"]
 only_mutate = ["src/truckride/{module}.py"]
 pytest_add_cli_args_test_selection = [{tests}]
-pytest_add_cli_args = ["-m", "not slow", "-p", "no:cacheprovider"]
+pytest_add_cli_args = ["-m", "not slow", "-p", "no:cacheprovider"{deselect}]
 also_copy = ["studies"]
 disable_mutation_types = [{", ".join(json.dumps(t) for t in DISABLED)}]
 

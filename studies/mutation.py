@@ -54,7 +54,7 @@ MODULES: dict[str, list[str]] = {
     "limits": ["tests/test_limits.py", "tests/test_mutation_limits.py"],
     "pareto": ["tests/test_pareto.py", "tests/test_survivors.py"],
     "grid": ["tests/test_grid.py", "tests/test_crash_safety.py", "tests/test_survivors.py"],
-    "design": ["tests/test_design.py", "tests/test_survivors.py"],
+    "design": ["tests/test_design.py", "tests/test_mutation_design.py", "tests/test_survivors.py"],
     "nlp": ["tests/test_nlp.py", "tests/test_survivors.py"],
 }
 PHYSICS_FIRST = ("iso2631", "road", "response", "model", "limits", "pareto", "grid", "design", "nlp")

@@ -52,7 +52,7 @@ MODULES: dict[str, list[str]] = {
     "model": ["tests/test_model.py", "tests/test_mutation_model.py", "tests/test_heights.py",
               "tests/test_properties.py", "tests/test_response.py"],
     "limits": ["tests/test_limits.py", "tests/test_mutation_limits.py"],
-    "pareto": ["tests/test_pareto.py", "tests/test_survivors.py"],
+    "pareto": ["tests/test_pareto.py", "tests/test_mutation_pareto.py", "tests/test_survivors.py"],
     "grid": ["tests/test_grid.py", "tests/test_crash_safety.py", "tests/test_survivors.py"],
     "design": ["tests/test_design.py", "tests/test_mutation_design.py", "tests/test_survivors.py"],
     "nlp": ["tests/test_nlp.py", "tests/test_survivors.py"],
@@ -78,7 +78,13 @@ DISABLED = ("string",)
 
 #: Modules whose every mutant does not fit in a session: the functions mutated by default
 #: (``--all-functions`` for all), the ones whose bugs would change a result.
-SUBSETS: dict[str, list[str]] = {}
+SUBSETS: dict[str, list[str]] = {
+    # The front filter and the compromise picks. Left out: the epsilon-constraint sweep
+    # (_bounded_columns, _pick_starts, _solve_nlp, _slsqp, _solve_slsqp, minimise_quantity,
+    # epsilon_sweep), whose tests solve SLSQP and IPOPT sweeps for about 100 s per mutant.
+    "pareto": ["_as_min_matrix", "non_dominated_mask", "non_dominated", "grid_front", "_xy", "knee",
+               "BaselinePosition.*", "baseline_position", "sweep_bounds", "sweep_front"],
+}
 
 #: Surviving mutants that cannot change any result, by mutant name, with the reason.
 EQUIVALENT: dict[str, str] = {

@@ -1,0 +1,190 @@
+"""Pareto filtering and compromise picks against brute force and hand-worked fronts.
+
+Written against the mutants that survive ``python studies/mutation.py pareto``; each test
+says which kind of bug it guards against. The reference for dominance is the definition
+checked pair by pair (O(n^2) loops), not the module's blocked sweep.
+"""
+import math
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from truckride.errors import ParameterError
+from truckride.pareto import (baseline_position, grid_front, knee, non_dominated, non_dominated_mask,
+                              sweep_bounds)
+
+
+def _error(fn, *args, **kwargs) -> ParameterError:
+    with pytest.raises(ParameterError) as err:
+        fn(*args, **kwargs)
+    return err.value
+
+
+def brute_force(F, keep="all"):
+    """Row i is kept when it is finite and no row j has F[j] <= F[i] everywhere and < somewhere;
+    with keep='first', only the first of identical kept rows."""
+    n = len(F)
+    mask = np.zeros(n, dtype=bool)
+    for i in range(n):
+        if not np.all(np.isfinite(F[i])):
+            continue
+        mask[i] = not any(np.all(np.isfinite(F[j])) and np.all(F[j] <= F[i]) and np.any(F[j] < F[i])
+                          for j in range(n))
+    if keep == "first":
+        for i in range(n):
+            if mask[i] and any(mask[j] and np.array_equal(F[j], F[i]) for j in range(i)):
+                mask[i] = False
+    return mask
+
+
+@pytest.mark.parametrize("block", [1, 3, 7, 512])
+@pytest.mark.parametrize("keep", ["all", "first"])
+def test_mask_equals_brute_force(block, keep):
+    """Guards the blocked sweep (the ordering, the checks against the front and within a
+    block, the block size) and keep='first': integer points on a small lattice give many
+    ties, a few rows carry NaN or inf."""
+    rng = np.random.default_rng(11)
+    for m in (2, 3):
+        F = rng.integers(0, 6, size=(40, m)).astype(float)
+        F[3, 0] = math.nan
+        F[17, 1] = math.inf
+        np.testing.assert_array_equal(non_dominated_mask(F, keep=keep, block=block), brute_force(F, keep))
+
+
+def test_mask_edge_cases():
+    """Guards the empty and all-invalid inputs, identical points (none dominates another) and
+    the input checks."""
+    assert non_dominated_mask(np.full((3, 2), math.nan)).tolist() == [False] * 3
+    assert non_dominated_mask(np.zeros((0, 2))).tolist() == []
+    same = np.array([[1.0, 2.0], [1.0, 2.0], [0.5, 3.0]])
+    assert non_dominated_mask(same).tolist() == [True, True, True]
+    assert non_dominated_mask(same, keep="first").tolist() == [True, False, True]
+    err = _error(non_dominated_mask, np.zeros(3))
+    assert err.field == "F" and err.value == (3,) and "2-D" in err.allowed
+    err = _error(non_dominated_mask, same, keep="last")
+    assert err.field == "keep" and err.value == "last" and "first" in err.allowed
+
+
+def test_non_dominated_senses_and_errors():
+    """Guards the senses (a 'max' column is negated), the original order and index kept, and
+    the column and sense checks."""
+    df = pd.DataFrame({"a": [1.0, 2.0, 3.0, 2.0], "b": [1.0, 3.0, 2.0, 1.0]}, index=list("pqrs"))
+    assert list(non_dominated(df, {"a": "min", "b": "max"}).index) == ["p", "q"]
+    assert list(non_dominated(df, {"a": "min", "b": "min"}).index) == ["p"]
+    assert list(non_dominated(df, {"a": "max", "b": "max"}).index) == ["q", "r"]
+    err = _error(non_dominated, df, {})
+    assert err.field == "objectives" and err.value == {} and "at least one column" in err.allowed
+    err = _error(non_dominated, df, {"c": "min"})
+    assert err.field == "objective column" and err.value == "c" and "a" in err.allowed
+    err = _error(non_dominated, df, {"a": "lowest"})
+    assert err.field == "sense of a" and err.value == "lowest" and "max" in err.allowed
+    text = df.assign(a=["1", "x", "3", "2"])
+    assert list(non_dominated(text, {"a": "min", "b": "max"}).index) == ["p", "r"]   # 'x' -> NaN
+
+
+def test_grid_front_feasibility_sort_and_senses():
+    """Guards grid_front: infeasible rows dropped (unless asked), duplicates kept once, sorted
+    by the other objective, the other objective's sense."""
+    t = pd.DataFrame({"aw.seat": [0.5, 0.4, 0.3, 0.4, 0.2], "stroke": [0.01, 0.02, 0.03, 0.02, 0.01],
+                      "feasible": [True, True, True, True, False]})
+    front = grid_front(t, other="stroke")
+    assert list(front.index) == [0, 1, 2]
+    assert list(grid_front(t, other="stroke", feasible_only=False).index) == [4]
+    assert list(grid_front(t.drop(columns="feasible"), other="stroke").index) == [4]
+    up = grid_front(t, other="stroke", other_sense="max")
+    assert list(up.index) == [2]
+    t2 = t.assign(feasible=[1, 1, 0, 1, 0])
+    assert list(grid_front(t2, other="stroke").index) == [0, 1]
+
+
+def test_knee_on_hand_fronts():
+    """Guards the knee: on (0, 1), (0.2, 0.3), (0.6, 0.1), (1, 0) the point farthest inside the
+    chord from (0, 1) to (1, 0) is (0.2, 0.3) (distance (1 - 0.5) / sqrt 2 against 0.3 / sqrt 2
+    for (0.6, 0.1)); scaling an axis does not move it; maximised senses mirror it; a straight
+    front falls back to the point nearest the ideal one."""
+    f = pd.DataFrame({"x": [0.0, 0.2, 0.6, 1.0], "y": [1.0, 0.3, 0.1, 0.0]}, index=list("abcd"))
+    assert knee(f, "x", "y").name == "b"
+    assert knee(f.assign(x=f["x"] * 100 + 5), "x", "y").name == "b"
+    assert knee(f.iloc[::-1], "x", "y").name == "b"
+    mirrored = pd.DataFrame({"x": -f["x"], "y": -f["y"]}, index=f.index)
+    assert knee(mirrored, "x", "y", senses=("max", "max")).name == "b"
+    half = pd.DataFrame({"x": -f["x"], "y": f["y"]}, index=f.index)
+    assert knee(half, "x", "y", senses=("max", "min")).name == "b"
+    # Points on the chord: no bulge; nearest to the ideal (0, 0) after scaling is the middle one.
+    line = pd.DataFrame({"x": [0.0, 0.5, 1.0], "y": [2.0, 1.0, 0.0]}, index=list("pqr"))
+    assert knee(line, "x", "y").name == "q"
+    # A concave front: every point lies beyond the chord, the fallback picks the nearest.
+    concave = pd.DataFrame({"x": [0.0, 0.8, 1.0], "y": [1.0, 0.8, 0.0]}, index=list("uvw"))
+    assert knee(concave, "x", "y").name == "u"          # u and w tie at 1; the first is taken
+    assert knee(f.iloc[[1]], "x", "y").name == "b"
+    assert knee(pd.DataFrame({"x": [1.0, 1.0], "y": [2.0, 2.0]}, index=["m", "n"]), "x", "y").name == "m"
+    with_nan = pd.concat([f, pd.DataFrame({"x": [math.nan], "y": [-5.0]}, index=["z"])])
+    assert knee(with_nan, "x", "y").name == "b"
+    err = _error(knee, f.iloc[:0], "x", "y")
+    assert err.field == "front" and err.value == "empty" and "at least one point" in err.allowed
+    err = _error(knee, pd.DataFrame({"x": [math.nan], "y": [1.0]}), "x", "y")
+    assert err.field == "front" and err.value == "all NaN" and "'x' and 'y'" in err.allowed
+
+
+def test_baseline_position_by_hand():
+    """Guards the baseline's position: which front points dominate it, the best comfort at an
+    equal or better other value (with the relative tolerance), the gain and its percentage,
+    the senses, an empty front, a zero baseline (no percentage) and the JSON summary."""
+    front = pd.DataFrame({"aw": [0.30, 0.35, 0.45, 0.60], "st": [0.040, 0.030, 0.020, 0.010]},
+                         index=["a", "b", "c", "d"])
+    pos = baseline_position(front, {"aw": 0.5, "st": 0.03}, "aw", "st")
+    assert pos.dominated and list(pos.dominated_by.index) == ["b", "c"]
+    assert pos.best_at_equal_other.name == "b"
+    assert pos.comfort_gain == pytest.approx(0.15, abs=1e-15) and pos.comfort_gain_pct == pytest.approx(30.0)
+    # The tolerance: a point 1e-7 above the baseline's other value still counts as equal.
+    near = baseline_position(front, {"aw": 0.5, "st": 0.04 - 1e-8}, "aw", "st")
+    assert near.best_at_equal_other.name == "a"
+    far = baseline_position(front, {"aw": 0.5, "st": 0.04 - 1e-4}, "aw", "st")
+    assert far.best_at_equal_other.name == "b"
+    assert baseline_position(front, {"aw": 0.5, "st": 0.04 - 1e-8}, "aw", "st", rtol=0.0).best_at_equal_other.name == "b"
+    worse = baseline_position(front, {"aw": 0.2, "st": 0.005}, "aw", "st")
+    assert not worse.dominated and worse.best_at_equal_other is None and math.isnan(worse.comfort_gain)
+    assert math.isnan(worse.comfort_gain_pct)
+    # Only one coordinate better, the other equal: still dominated.
+    edge = baseline_position(front, {"aw": 0.45, "st": 0.025}, "aw", "st")
+    assert list(edge.dominated_by.index) == ["c"] and edge.comfort_gain == 0.0
+    assert not baseline_position(front, {"aw": 0.45, "st": 0.020}, "aw", "st").dominated
+    up = baseline_position(front.assign(st=-front["st"]), {"aw": 0.5, "st": -0.03}, "aw", "st", senses=("min", "max"))
+    assert list(up.dominated_by.index) == ["b", "c"] and up.comfort_gain == pytest.approx(0.15, abs=1e-15)
+    zero = baseline_position(front, {"aw": 0.0, "st": 0.05}, "aw", "st")
+    assert zero.comfort_gain == pytest.approx(-0.30) and math.isnan(zero.comfort_gain_pct)
+    neg = baseline_position(front, {"aw": -1.0, "st": 0.05}, "aw", "st")
+    assert neg.comfort_gain_pct == pytest.approx(100.0 * (-1.0 - 0.30) / 1.0)
+    empty = baseline_position(front.iloc[:0], {"aw": 0.5, "st": 0.03}, "aw", "st")
+    assert not empty.dominated and empty.best_at_equal_other is None and math.isnan(empty.comfort_gain)
+    d = pos.to_dict()
+    assert d == {"x": "aw", "y": "st", "dominated": True, "n_dominating": 2, "dominated_by": ["b", "c"],
+                 "best_at_equal_other": {"index": "b", "aw": 0.35, "st": 0.03},
+                 "comfort_gain": pos.comfort_gain, "comfort_gain_pct": pos.comfort_gain_pct}
+    assert worse.to_dict()["best_at_equal_other"] is None and worse.to_dict()["n_dominating"] == 0
+
+
+def test_sweep_bounds_by_hand():
+    """Guards the bounds of an epsilon sweep: n evenly spaced over the finite values' range
+    or the range given; one bound, or an empty range, is the upper end."""
+    np.testing.assert_array_equal(sweep_bounds([3.0, 1.0, math.nan, 2.0], 3), [1.0, 2.0, 3.0])
+    np.testing.assert_array_equal(sweep_bounds([3.0, 1.0], 5, lower=0.0), [0.0, 0.75, 1.5, 2.25, 3.0])
+    np.testing.assert_array_equal(sweep_bounds([3.0, 1.0], 2, upper=5.0), [1.0, 5.0])
+    np.testing.assert_array_equal(sweep_bounds([3.0, 1.0], 1), [3.0])
+    np.testing.assert_array_equal(sweep_bounds([2.0, 2.0], 4), [2.0])
+    np.testing.assert_array_equal(sweep_bounds([1.0], 3, lower=2.0, upper=1.0), [1.0])
+    err = _error(sweep_bounds, [1.0, 2.0], 0)
+    assert err.field == "n" and err.value == 0 and err.allowed == "must be >= 1"
+
+
+def test_sweep_front_keeps_feasible_bound_meeting_points():
+    """Guards sweep_front: rows that are infeasible or miss their bound are dropped before
+    the dominance filter, duplicates kept once, sorted by the other objective."""
+    from truckride.pareto import sweep_front
+    s = pd.DataFrame({"aw.seat": [0.5, 0.4, 0.1, 0.2, 0.4, 0.3],
+                      "st": [0.01, 0.02, 0.005, 0.006, 0.02, 0.025],
+                      "feasible": [True, True, False, True, True, True],
+                      "bound_met": [True, True, True, False, True, True]})
+    assert list(sweep_front(s, "st").index) == [0, 1, 5]
+    assert list(sweep_front(s.rename(columns={"aw.seat": "c"}), "st", comfort="c").index) == [0, 1, 5]

@@ -53,7 +53,7 @@ MODULES: dict[str, list[str]] = {
               "tests/test_properties.py", "tests/test_response.py"],
     "limits": ["tests/test_limits.py", "tests/test_mutation_limits.py"],
     "pareto": ["tests/test_pareto.py", "tests/test_mutation_pareto.py", "tests/test_survivors.py"],
-    "grid": ["tests/test_grid.py", "tests/test_crash_safety.py", "tests/test_survivors.py"],
+    "grid": ["tests/test_grid.py", "tests/test_mutation_grid.py", "tests/test_crash_safety.py", "tests/test_survivors.py"],
     "design": ["tests/test_design.py", "tests/test_mutation_design.py", "tests/test_survivors.py"],
     "nlp": ["tests/test_nlp.py", "tests/test_survivors.py"],
 }
@@ -84,6 +84,10 @@ SUBSETS: dict[str, list[str]] = {
     # epsilon_sweep), whose tests solve SLSQP and IPOPT sweeps for about 100 s per mutant.
     "pareto": ["_as_min_matrix", "non_dominated_mask", "non_dominated", "grid_front", "_xy", "knee",
                "BaselinePosition.*", "baseline_position", "sweep_bounds", "sweep_front"],
+    # Grid construction, chunk bookkeeping and the pick of the best row. Left out: run_grid and
+    # the evaluation and result functions, whose tests evaluate grids for seconds per mutant.
+    "grid": ["level_counts", "grid_levels", "grid_designs", "default_chunk_size", "_check_n_jobs",
+             "_chunk_path", "_write_text_atomic", "_prepare_chunk_dir", "non_dominated", "pick_best"],
 }
 
 #: Surviving mutants that cannot change any result, by mutant name, with the reason.

@@ -132,21 +132,37 @@ EQUIVALENT: dict[str, str] = {
         "a phase the uniform draw hits with probability 0",
     "truckride.road.x_synthesize_profile__mutmut_77": "n_max >= and > the Nyquist bound differ only "
         "at n_max == nyquist * (1 + 1e-12) exactly",
+    # model
+    **{f"truckride.model.xǁRideModelǁmodes__mutmut_{i}": "> and >= (<= and <) differ only for an "
+       "eigenvalue whose imaginary part is exactly 1e-9 max|lambda|" for i in (8, 22)},
+    **{f"truckride.model.xǁRideModelǁmodes__mutmut_{i}": "a threshold of 1e-9 / max|lambda| instead of "
+       "1e-9 max|lambda|: LAPACK returns the real eigenvalues of a real matrix with imaginary part exactly "
+       "0 and the damped ones far above either threshold" for i in (9, 23)},
+    **{f"truckride.model.xǁRideModelǁmodes__mutmut_{i}": "sorting the rows as tuples: their first items, "
+       "the natural frequencies, are distinct, so the order is the same" for i in (51, 53)},
+    "truckride.model.xǁRideModelǁstatics__mutmut_14": "solves the statics of the vehicle itself again "
+        "instead of reusing them: the same X_ref",
+    "truckride.model.xǁRideModelǁstatics__mutmut_25": "static_offset does not read its table argument",
+    **{f"truckride.model.x_solve_statics__mutmut_{i}": "k converted without dtype: every caller passes "
+       "float stiffnesses, and integers would give the same solve" for i in (6, 8)},
+    "truckride.model.x_solve_statics__mutmut_78": "k / free instead of k * free: the same where free = 1; "
+        "the levelled rows it makes infinite (free = 0) are overwritten by the valve forces just below",
     "truckride.iso2631.xǁ_Integratorǁcumulative__mutmut_24": "at a node f_i, side='left' takes segment "
         "i-1 up to its right end instead of segment i from its left end: the same integral (to rounding)",
 }
 
 #: What the figures of the last full report leave out, by module (printed under the table).
 NOTES = {
-    "iso2631": "The first run's survivors were run again after tests/test_iso2631.py gained the tests "
-               "they pointed to (error fields and values, linear segments, band limits, the log-mean "
-               "case): 209 of the 237 were killed.",
-    "road": "Tests for this run's survivors were added afterwards (tests/test_road.py: the profile "
-            "against a direct harmonic sum, error fields, sample limits); they have not been measured "
-            "by a rerun yet.",
-    "limits": "27 of the survivors are 'no tests': the EU and US limit sets are built when the module "
-              "is imported, before mutmut's per-test bookkeeping starts. The group-spacing test added "
-              "afterwards (tests/test_limits.py) has not been measured by a rerun yet.",
+    "iso2631": "From the run at commit 7895e1d (its per-mutant statuses were not kept, only the counts "
+               "and the survivors): the first run's survivors were run again after tests/test_iso2631.py "
+               "gained the tests they pointed to (error fields and values, linear segments, band limits, "
+               "the log-mean case): 209 of the 237 were killed.",
+    "road": "A full second run, after tests/test_road.py gained the tests the first run's 95 survivors "
+            "pointed to (the profile against a direct harmonic sum, error fields, sample limits); the "
+            "first run scored 80.8 %.",
+    "limits": "A full second run with tests/test_mutation_limits.py (every validation error's field, value "
+              "and rule; the EU builder called directly, since the built-in sets are made at import, "
+              "before mutmut's per-test bookkeeping; spacing tolerance edges); the first run scored 66.2 %.",
 }
 
 STATUS = re.compile(r"^\s*(\S+): (.+)$")
@@ -260,7 +276,9 @@ def rerun_survivors(module: str) -> dict:
     if not (work / "mutants").is_dir():
         raise SystemExit(f"{module}: no finished run in {work} to rerun; run the module first")
     previous = _load_results()[module]
-    names = [s["name"] for s in previous["survivors"]]
+    names = [s["name"] for s in previous["survivors"] if s["name"] not in EQUIVALENT]
+    if not names:
+        return previous
     shutil.copytree(ROOT / "tests", work / "tests", dirs_exist_ok=True,
                     ignore=shutil.ignore_patterns("__pycache__", "*.pyc"))
     t0 = time.perf_counter()
@@ -268,22 +286,28 @@ def rerun_survivors(module: str) -> dict:
         _mutmut(work, "run", "--max-children", "1", *names, log=log)
     rerun = time.perf_counter() - t0
     (work / "rerun_s.txt").write_text(f"{rerun}\n")
-    result = merge_rerun(previous, collect_module(module, previous["wall_s"]), rerun)
+    result = merge_rerun(previous, collect_module(module, previous["wall_s"]), rerun, names)
     (SCRATCH / f"{module}.json").write_text(json.dumps(result, indent=1))
     return result
 
 
-def merge_rerun(previous: dict, rerun_result: dict, rerun_s: float) -> dict:
-    """The first run's statuses with those of the rerun survivors replaced (mutmut leaves the
-    mutants it was not asked to run unchecked)."""
-    names = {s["name"] for s in previous["survivors"]}
+def merge_rerun(previous: dict, rerun_result: dict, rerun_s: float, names) -> dict:
+    """The first run's statuses with those of the rerun mutants ``names`` replaced (mutmut
+    leaves the mutants it was not asked to run unchecked); the equivalent survivors are not
+    rerun and keep their first-run entries."""
+    names = set(names)
     result = dict(rerun_result)
     result["statuses"] = {n: (rerun_result["statuses"][n] if n in names else st)
                           for n, st in previous["statuses"].items()}
-    result["survivors"] = [s for s in rerun_result["survivors"] if s["name"] in names]
-    result["first_run_killed"] = sum(st == "killed" for st in previous["statuses"].values())
-    result["rerun_s"] = rerun_s
+    result["survivors"] = sorted([s for s in previous["survivors"] if s["name"] not in names] +
+                                 [s for s in rerun_result["survivors"] if s["name"] in names],
+                                 key=lambda s: s["name"])
+    result["first_run_killed"] = (previous.get("first_run_killed")
+                                  or sum(st == "killed" for st in previous["statuses"].values()))
+    result["rerun_s"] = rerun_s + previous.get("rerun_s", 0.0)
     result["rerun_survivors"] = len(names)
+    result["functions"] = previous.get("functions", [])
+    result["load_average"] = previous.get("load_average")
     return result
 
 

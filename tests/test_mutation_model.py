@@ -133,3 +133,79 @@ def test_cab_point_is_the_cab_rigid_body_motion(model):
     assert row[DOFS.index("z_c")] == 1.0
     assert row[DOFS.index("theta_c")] == pytest.approx(-0.7, rel=1e-12)
     assert np.count_nonzero(row) == 2
+
+
+def test_travel_names_and_levelling_follow_the_vehicle_file(model):
+    """Guards each element's travel fields and levelling: the travel names are the vehicle's
+    own parameters and hold the element's travel; the levelled elements are the ones
+    data/reference_vehicle.toml marks levelled (the air seat, the cab's rear mount, the four
+    air-suspended drive and trailer axles; the steer axle is on steel, the engine, coupling
+    and component mounts have no valve); the axles of a frame share one valve."""
+    v = model.vehicle
+    for e in model.elements:
+        if e.kind in ("tire", "beaming"):
+            assert e.travel_names == (None, None) and not e.levelled and e.valve is None
+            continue
+        bump, rebound = e.travel_names
+        assert bump.endswith("bump_travel") and rebound.endswith("rebound_travel")
+        assert v.get(bump) == e.bump_travel and v.get(rebound) == e.rebound_travel
+        assert bump.rsplit(".", 1)[0] == e.stiffness_name.rsplit(".", 1)[0]
+    levelled = {e.name for e in model.elements if e.levelled}
+    assert levelled == {"seat", "cab.rear_mount", "drive-1.suspension", "drive-2.suspension",
+                        "trailer-1.suspension", "trailer-2.suspension"}
+    valves = {e.name: e.valve for e in model.elements if e.levelled}
+    assert valves["seat"] == "seat" and valves["cab.rear_mount"] == "cab.rear_mount"
+    assert valves["drive-1.suspension"] == valves["drive-2.suspension"] == "tractor_frame.axles"
+    assert valves["trailer-1.suspension"] == valves["trailer-2.suspension"] == "trailer_frame.axles"
+
+
+def test_each_axle_balances_its_own_weight(model):
+    """Guards the element forces of statics, levelled (a valve's load shared among its
+    elements) and not: an axle's unsprung mass hangs between its suspension and its tyres,
+    so tyre force - suspension force = m_axle g for every axle (Newton on the axle alone);
+    likewise the seat carries its own weight and the fifth wheel the trailer's share."""
+    s = model.statics().elements
+    for a in model.vehicle.axles:
+        tyre, susp = s.loc[f"{a.name}.tire", "force_N"], s.loc[f"{a.name}.suspension", "force_N"]
+        assert tyre - susp == pytest.approx(a.mass * GRAVITY, rel=1e-9), a.name
+    assert s.loc["seat", "force_N"] == pytest.approx(model.vehicle.seat.mass * GRAVITY, rel=1e-9)
+
+
+def test_deck_and_frame_heights_lie_on_their_reference_lines(model):
+    """Guards the straight reference lines of the bodies: in the reference state, the deck
+    above each trailer axle lies on the line through the stated front and rear deck heights,
+    the tractor frame above each axle and mount on the line through its stated heights
+    (docs/constraints.md, 'Ride heights'); the reference vehicle's are level, so both are
+    sloped here by 0.1 m."""
+    v = model.vehicle.replace({"geometry.trailer_deck_rear": model.vehicle.geometry.trailer_deck_rear + 0.1,
+                               "geometry.tractor_frame_rear": model.vehicle.geometry.tractor_frame_rear + 0.1})
+    s = RideModel(v).statics()
+    g, tr, tf = v.geometry, v.trailer_frame, v.tractor_frame
+
+    def on_line(x, x0, h0, x1, h1):
+        t = (x - x0) / (x1 - x0)
+        return (1 - t) * h0 + t * h1
+
+    for a in v.trailer_axles:
+        expected = on_line(a.x, tr.x_front, g.trailer_deck_front, tr.x_rear, g.trailer_deck_rear)
+        assert s.heights[f"trailer_deck@{a.name}"] == pytest.approx(expected, abs=1e-9)
+    for a in v.tractor_axles:
+        expected = on_line(a.x, tf.x_front, g.tractor_frame_front, tf.x_rear, g.tractor_frame_rear)
+        assert s.heights[f"tractor_frame@{a.name}"] == pytest.approx(expected, abs=1e-9)
+    fm = v.cab.front_mount.x
+    assert s.heights["tractor_frame@cab.front_mount"] == pytest.approx(
+        on_line(fm, tf.x_front, g.tractor_frame_front, tf.x_rear, g.tractor_frame_rear), abs=1e-9)
+
+
+def test_reference_given_as_vehicle_or_model_is_the_one_used(model):
+    """Guards the reference argument: a reference that is not the default vehicle (a softer
+    seat) gives the same statics as a Vehicle or as a RideModel, and not those against the
+    default reference vehicle."""
+    soft = model.vehicle.replace({"seat.stiffness": 0.5 * model.vehicle.seat.stiffness,
+                                  "seat.levelled": False})
+    unladen = RideModel(Vehicle.unladen())
+    a = unladen.statics(reference=soft)
+    b = unladen.statics(reference=RideModel(soft))
+    c = unladen.statics(reference=model.vehicle)
+    np.testing.assert_allclose(a.elements["offset_m"], b.elements["offset_m"], rtol=0, atol=1e-15)
+    assert abs(a.elements.loc["seat", "offset_m"] - c.elements.loc["seat", "offset_m"]) > 1e-4

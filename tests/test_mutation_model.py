@@ -209,3 +209,24 @@ def test_reference_given_as_vehicle_or_model_is_the_one_used(model):
     c = unladen.statics(reference=model.vehicle)
     np.testing.assert_allclose(a.elements["offset_m"], b.elements["offset_m"], rtol=0, atol=1e-15)
     assert abs(a.elements.loc["seat", "offset_m"] - c.elements.loc["seat", "offset_m"]) > 1e-4
+
+
+def test_element_kinds_and_parameter_names(model):
+    """Guards the element table's labels: each element's kind, and its stiffness and damping
+    names, which are the vehicle's own parameters holding its k and c (the design variables
+    and the NLP find elements by them)."""
+    v = model.vehicle
+    kinds = {e.name: e.kind for e in model.elements}
+    expected = {"seat": "seat", "cab.front_mount": "cab_mount", "cab.rear_mount": "cab_mount",
+                "engine.mount": "engine_mount", "fifth_wheel": "fifth_wheel",
+                "tractor_frame.beaming": "beaming", "trailer_frame.beaming": "beaming"}
+    expected.update({f"{a.name}.suspension": "suspension" for a in v.axles})
+    expected.update({f"{a.name}.tire": "tire" for a in v.axles})
+    expected.update({f"{c.name}.mount": "component_mount" for c in v.components})
+    assert kinds == expected
+    for e in model.elements:
+        if e.kind == "beaming":
+            assert e.stiffness_name is None and e.damping_name is None
+            continue
+        assert v.get(e.stiffness_name) == e.stiffness and v.get(e.damping_name) == e.damping, e.name
+        assert e.stiffness_name.endswith("stiffness") and e.damping_name.endswith("damping")

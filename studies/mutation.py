@@ -145,6 +145,16 @@ EQUIVALENT: dict[str, str] = {
     "truckride.model.xǁRideModelǁstatics__mutmut_25": "static_offset does not read its table argument",
     **{f"truckride.model.x_solve_statics__mutmut_{i}": "k converted without dtype: every caller passes "
        "float stiffnesses, and integers would give the same solve" for i in (6, 8)},
+    **{f"truckride.model.x_beam_mode_shape__mutmut_{i}": "xi converted without dtype: multiplied by the "
+       "float BETA_L at once, so integer positions give the same floats" for i in (4, 6)},
+    **{f"truckride.model.x_mass_matrix__mutmut_{i}": "the diagonal is a list of float masses already"
+       for i in (5, 7)},
+    **{f"truckride.model.x\u01c1ElementTable\u01c1__init____mutmut_{i}": "a list of Python bools makes a "
+       "bool array without the dtype" for i in (22, 24)},
+    **{f"truckride.model.x\u01c1ElementTable\u01c1assemble__mutmut_{i}": "k or c converted without dtype: "
+       "callers pass float arrays, and integers would give the same products" for i in (6, 8, 14, 16)},
+    "truckride.model.x__frame_point__mutmut_7": "flips the sign of the beaming coordinate in every frame "
+        "point (all go through here): a change of coordinates q -> -q that no result depends on",
     "truckride.model.x_solve_statics__mutmut_78": "k / free instead of k * free: the same where free = 1; "
         "the levelled rows it makes infinite (free = 0) are overwritten by the valve forces just below",
     "truckride.iso2631.xǁ_Integratorǁcumulative__mutmut_24": "at a node f_i, side='left' takes segment "

@@ -230,3 +230,46 @@ def test_element_kinds_and_parameter_names(model):
             continue
         assert v.get(e.stiffness_name) == e.stiffness and v.get(e.damping_name) == e.damping, e.name
         assert e.stiffness_name.endswith("stiffness") and e.damping_name.endswith("damping")
+
+
+def test_statics_without_levelling_is_k_x_equals_f(model):
+    """Guards statics with no levelling valve at all (the docstring's K X = f): every element
+    of a vehicle with levelling switched off is a spring from its free length, so X solves
+    K X = f directly, and the tyres still carry the whole weight."""
+    v = model.vehicle
+
+    def unlevel(d):
+        if isinstance(d, dict):
+            return {k: (False if k.endswith("levelled") else unlevel(x)) for k, x in d.items()}
+        return [unlevel(x) for x in d] if isinstance(d, list) else d
+
+    plain = RideModel(Vehicle.from_dict(unlevel(v.to_dict())))
+    assert not plain.table.levelled.any() and plain.table.valve_rows.shape == (0, len(DOFS))
+    X, force = solve_statics(plain.table, plain.gravity_load())
+    np.testing.assert_allclose(X, np.linalg.solve(plain.K, plain.gravity_load()), rtol=1e-9, atol=1e-12)
+    s = plain.statics()
+    assert s.axle_loads["load_N"].sum() == pytest.approx(v.total_mass * GRAVITY, rel=1e-9)
+
+
+def test_assemble_uses_the_stiffness_and_damping_given(model):
+    """Guards assemble's arguments: K = sum k_e d_e d_e^T and C = sum c_e d_e d_e^T are linear
+    in k and c, so doubling every k doubles K and B, tripling every c triples C and A."""
+    t = model.table
+    K, C, A, B = t.assemble()
+    K2, C3, A3, B2 = t.assemble(2 * t.k, 3 * t.c)
+    np.testing.assert_allclose(K2, 2 * K, rtol=1e-14)
+    np.testing.assert_allclose(B2, 2 * B, rtol=1e-14)
+    np.testing.assert_allclose(C3, 3 * C, rtol=1e-14)
+    np.testing.assert_allclose(A3, 3 * A, rtol=1e-14)
+    np.testing.assert_allclose(model.K, K, rtol=0, atol=0)
+
+
+def test_default_model_and_beaming_positions():
+    """Guards the default vehicle (the reference) and the beaming elements' positions, at mid
+    frame (the mode's own coordinate has no point of attack; mid-length is where it is listed)."""
+    m = RideModel()
+    assert m.vehicle == Vehicle.reference()
+    for name in ("tractor_frame", "trailer_frame"):
+        f = getattr(m.vehicle, name)
+        e = m.table.elements[m.table.index(f"{name}.beaming")]
+        assert e.x == pytest.approx(f.x_front + 0.5 * f.length, rel=1e-15)

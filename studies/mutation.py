@@ -55,7 +55,7 @@ MODULES: dict[str, list[str]] = {
     "pareto": ["tests/test_pareto.py", "tests/test_mutation_pareto.py", "tests/test_survivors.py"],
     "grid": ["tests/test_grid.py", "tests/test_mutation_grid.py", "tests/test_crash_safety.py", "tests/test_survivors.py"],
     "design": ["tests/test_design.py", "tests/test_mutation_design.py", "tests/test_survivors.py"],
-    "nlp": ["tests/test_nlp.py", "tests/test_survivors.py"],
+    "nlp": ["tests/test_nlp.py", "tests/test_mutation_nlp.py", "tests/test_survivors.py"],
 }
 PHYSICS_FIRST = ("iso2631", "road", "response", "model", "limits", "pareto", "grid", "design", "nlp")
 
@@ -88,6 +88,10 @@ SUBSETS: dict[str, list[str]] = {
     # the evaluation and result functions, whose tests evaluate grids for seconds per mutant.
     "grid": ["level_counts", "grid_levels", "grid_designs", "default_chunk_size", "_check_n_jobs",
              "_chunk_path", "_write_text_atomic", "_prepare_chunk_dir", "non_dominated", "pick_best"],
+    # The NLP's option handling, start points and messages; the formulation itself (RideNLP,
+    # _Dynamics, the Woodbury frequency terms, optimise) builds CasADi functions for seconds to
+    # minutes per test. Not measured yet.
+    "nlp": ["_resolve_options", "solver_options", "latin_hypercube_starts", "_message", "_casadi_error"],
 }
 
 #: Surviving mutants that cannot change any result, by mutant name, with the reason.
@@ -375,8 +379,11 @@ def write_report(results: dict[str, dict], out: Path) -> None:
              "fast tests (not `slow`) of the listed files that reach the mutated function, fastest first, "
              "until one fails. Score = killed / (tested - equivalent); equivalent mutants are named below "
              "with the reason. mutmut's string mutations (case changes, 'XX' wrapping) are switched off: "
-             "they reword messages and docstrings. Wall times are with the machine's load average at "
-             "10-14 from other work (2 cores), so a quiet machine is faster.", "",
+             "they reword messages and docstrings. Tests that start worker processes are left out of every run "
+             f"({', '.join(f'`{t.split(chr(58) * 2)[1]}`' for t in DESELECT)}: mutmut 3.10 stops when an idle "
+             "loky worker of its own test run exits). Wall times depend on the other work on this shared "
+             "2-core machine: the load-average column is the 5-minute load average when the module's run "
+             "ended (iso2631: 10-14 during its run).", "",
              "| module | mutants | killed | survived | equivalent | score | wall time | load average | test files |",
              "|---|---:|---:|---:|---:|---:|---:|---:|---|"]
     total = {"tested": 0, "killed": 0, "survived": 0, "equivalent": 0, "wall": 0.0}

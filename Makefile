@@ -41,8 +41,10 @@ results: $(STAMP)
 	$(BIN)/python studies/benchmark_grid.py
 	$(BIN)/python studies/benchmark_uq.py
 
-# Mutation testing (mutmut 3), not part of CI: about an hour for iso2631, road and limits on 2 cores.
-# MODULES="iso2631 road" runs some; the report goes to results/benchmarks/mutation.md.
+# Mutation testing (mutmut 3), not part of CI: 4-30 min per module on this shared 2-core machine
+# (results/benchmarks/mutation.md gives each module's wall time and the set that fits in an hour);
+# response, pareto, grid and nlp mutate the SUBSETS of studies/mutation.py. MODULES="road limits"
+# runs some; the report goes to results/benchmarks/mutation.md.
 mutation: $(STAMP)
 	$(BIN)/python studies/mutation.py $(MODULES)
 

@@ -79,6 +79,13 @@ DISABLED = ("string",)
 #: Modules whose every mutant does not fit in a session: the functions mutated by default
 #: (``--all-functions`` for all), the ones whose bugs would change a result.
 SUBSETS: dict[str, list[str]] = {
+    # The evaluator's core: grid, outputs, the batched solve, the Woodbury design update, the
+    # mean squares, and the result's PSD and RMS readers. Left out: band_rms (158 mutants; its
+    # tests integrate bands afresh), psd_function, to_pandas, summary, naive_transfer (the
+    # benchmark baseline), dof_specs, frequency_response, ride, kmh_to_ms, as_model.
+    "response": ["FrequencyGrid.*", "output_specs", "axle_delays", "_output_operator", "direct_transfer",
+                 "RideEvaluator.*", "RideResult.psd", "RideResult.rms", "RideResult.weighted_rms",
+                 "RideResult._col", "output_locations"],
     # The front filter and the compromise picks. Left out: the epsilon-constraint sweep
     # (_bounded_columns, _pick_starts, _solve_nlp, _slsqp, _solve_slsqp, minimise_quantity,
     # epsilon_sweep), whose tests solve SLSQP and IPOPT sweeps for about 100 s per mutant.
@@ -177,6 +184,14 @@ NOTES = {
     "limits": "A full second run with tests/test_mutation_limits.py (every validation error's field, value "
               "and rule; the EU builder called directly, since the built-in sets are made at import, "
               "before mutmut's per-test bookkeeping; spacing tolerance edges); the first run scored 66.2 %.",
+    "model": "First run, with tests/test_mutation_model.py's first five tests (energy shares against a "
+             "second eigensolver, the overdamped pair, the statics fields and reference, cab points) and "
+             "tests/test_heights.py. The tests added after it for its survivors (travel names and "
+             "levelling against the vehicle file, element kinds and parameter names, each axle's own "
+             "equilibrium, the bodies' reference lines, statics without levelling, assemble's arguments, "
+             "the default model, beaming positions) have not been measured by a rerun; 3 survivors are left "
+             "on purpose: modes() pairs the real eigenvalues of overdamped modes by sorting, and only one "
+             "overdamped mode is tested (mutants 29, 35, 37).",
 }
 
 STATUS = re.compile(r"^\s*(\S+): (.+)$")
@@ -399,13 +414,14 @@ def write_report(results: dict[str, dict], out: Path) -> None:
         tests = ", ".join(Path(t).name for t in res["tests"])
         wall = f"{res['wall_s'] / 60:.1f} min"
         if res.get("rerun_s"):
-            wall += f" + {res['rerun_s'] / 60:.1f} min (rerun of {res['rerun_survivors']} survivors)"
+            wall += f" + {res['rerun_s'] / 60:.1f} min (rerun of {res['rerun_survivors']} survivor{'s' if res['rerun_survivors'] != 1 else ''})"
             total["wall"] += res["rerun_s"]
         killed = str(sc["killed"])
         if "first_run_killed" in res:
             killed += f" (first run {res['first_run_killed']})"
         load = res.get("load_average")
-        load = f"{load[1]:.1f}" if load else "10-14"       # the 5-minute load average at its end
+        # The 5-minute load average when the run ended (recorded since the iso2631 run).
+        load = f"{load[1]:.1f}" if load else ("10-14" if res.get("kept_from") else "not recorded")
         mutants = str(sc["mutants"]) if not res.get("functions") else f"{sc['tested']} of {sc['mutants']}"
         lines.append(f"| {module} | {mutants} | {killed} | {sc['survived']} | {sc['equivalent']} "
                      f"| {sc['score']:.1f} % | {wall} | {load} | {tests} |")

@@ -39,9 +39,9 @@ from truckride.provenance import provenance, write_json  # noqa: E402
 
 SCRATCH = ROOT / "results" / "_scratch" / "mutation"
 REPORT = ROOT / "results" / "benchmarks" / "mutation.md"
-#: Each module's last result (statuses, survivors, wall time), kept with the report so that it
-#: can be rewritten, and a module rerun, on a fresh clone.
-STORE = ROOT / "results" / "benchmarks" / "mutation"
+#: Each module's last result (statuses, survivors, wall time), kept beside the report as
+#: ``mutation.<module>.json`` so that it can be rewritten on a fresh clone.
+STORE = REPORT.parent
 
 #: Module -> the fast test files whose tests may kill its mutants (slow-marked tests excluded).
 MODULES: dict[str, list[str]] = {
@@ -367,7 +367,8 @@ def run_module(module: str, functions=None) -> dict:
 
 def _load_results() -> dict[str, dict]:
     """Each module's last result: the committed one, or a newer one of this checkout's runs."""
-    results = {p.stem: json.loads(p.read_text()) for p in sorted(STORE.glob("*.json"))}
+    results = {p.name.split(".")[1]: json.loads(p.read_text()) for p in sorted(STORE.glob("mutation.*.json"))
+               if p.name.split(".")[1] in MODULES}
     results.update({p.stem: json.loads(p.read_text()) for p in sorted(SCRATCH.glob("*.json"))})
     return results
 
@@ -508,7 +509,7 @@ def main(argv=None) -> int:
     if args.out == REPORT:           # the committed report: keep the results it was written from
         STORE.mkdir(parents=True, exist_ok=True)
         for m, res in results.items():
-            write_json(STORE / f"{m}.json", res)
+            write_json(STORE / f"mutation.{m}.json", res)
     return 0
 
 

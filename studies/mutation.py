@@ -168,6 +168,17 @@ EQUIVALENT: dict[str, str] = {
         "point (all go through here): a change of coordinates q -> -q that no result depends on",
     "truckride.model.x_solve_statics__mutmut_78": "k / free instead of k * free: the same where free = 1; "
         "the levelled rows it makes infinite (free = 0) are overwritten by the valve forces just below",
+    # response
+    "truckride.response.x\u01c1FrequencyGrid\u01c1fine__mutmut_8": "drops the order argument, whose default "
+        "is the same PANEL_ORDER",
+    **{f"truckride.response.x\u01c1RideEvaluator\u01c1{f}__mutmut_{i}": "speeds converted without dtype: "
+       "integer speeds give the same values (every use divides or multiplies by floats); only the "
+       "cache key's bytes differ" for f in ("transfer", "road_weights") for i in (4, 6)},
+    **{f"truckride.response.x\u01c1RideEvaluator\u01c1absolute_to_delta__mutmut_{i}": "k or c converted "
+       "without dtype: subtracting the float base values gives floats anyway" for i in (3, 5, 8, 10)},
+    **{f"truckride.response.x\u01c1RideEvaluator\u01c1{f}__mutmut_{i}": "the cache is cleared at 64 or 65 "
+       "entries instead of above 64: a memory bound only, the values are recomputed the same"
+       for f in ("road_weights",) for i in (10, 11)},
     "truckride.iso2631.xǁ_Integratorǁcumulative__mutmut_24": "at a node f_i, side='left' takes segment "
         "i-1 up to its right end instead of segment i from its left end: the same integral (to rounding)",
 }

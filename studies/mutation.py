@@ -179,6 +179,12 @@ EQUIVALENT: dict[str, str] = {
     **{f"truckride.response.x\u01c1RideEvaluator\u01c1{f}__mutmut_{i}": "the cache is cleared at 64 or 65 "
        "entries instead of above 64: a memory bound only, the values are recomputed the same"
        for f in ("road_weights",) for i in (10, 11)},
+    "truckride.response.x\u01c1RideEvaluator\u01c1_road_weights__mutmut_12": "stacks the 1-D per-road "
+        "weights along axis +1 instead of -1: for 1-D arrays the same axis",
+    "truckride.response.x\u01c1RideEvaluator\u01c1mean_squares__mutmut_1": "a default block of 17 designs "
+        "instead of 16: the blocks only bound the memory, each design's values are the same",
+    **{f"truckride.response.x\u01c1RideEvaluator\u01c1mean_squares__mutmut_{i}": "speeds converted without "
+       "dtype, as in transfer: the same values" for i in (5, 7)},
     "truckride.iso2631.xǁ_Integratorǁcumulative__mutmut_24": "at a node f_i, side='left' takes segment "
         "i-1 up to its right end instead of segment i from its left end: the same integral (to rounding)",
 }
@@ -195,6 +201,11 @@ NOTES = {
     "limits": "A full second run with tests/test_mutation_limits.py (every validation error's field, value "
               "and rule; the EU builder called directly, since the built-in sets are made at import, "
               "before mutmut's per-test bookkeeping; spacing tolerance edges); the first run scored 66.2 %.",
+    "response": "Stopped after 13 min (the machine was shared with a full test run): 128 of the 604 "
+                "mutants of the subset below were run, those with the cheapest tests first (mutmut's "
+                "order: the error checks, FrequencyGrid, RideEvaluator's option handling and the start "
+                "of mean_squares); the other 476 are not counted. tests/test_mutation_response.py was "
+                "in place from the start.",
     "model": "First run, with tests/test_mutation_model.py's first five tests (energy shares against a "
              "second eigensolver, the overdamped pair, the statics fields and reference, cab points) and "
              "tests/test_heights.py. The tests added after it for its survivors (travel names and "
@@ -258,7 +269,7 @@ mutants, _ = collect_source_file_mutation_data(mutant_names=[])
 out = {}
 for m, name, code in mutants:
     status = status_by_exit_code[code]
-    diff = "" if status == "killed" else get_diff_for_mutant(name, path=m.path)
+    diff = "" if status in ("killed", "not checked", "skipped") else get_diff_for_mutant(name, path=m.path)
     out[name] = [status, diff]
 json.dump(out, sys.stdout)
 """
@@ -296,7 +307,7 @@ def collect_module(module: str, wall: float) -> dict:
     statuses = {name: sd[0] for name, sd in data.items()}
     survivors = []
     for name, (status, diff) in sorted(data.items()):
-        if status != "killed":
+        if status not in ("killed", "not checked", "skipped"):     # the last two were not run
             survivors.append({"name": name, "status": status, "line": _line_of(module, name, diff),
                               "diff": "\n".join(ln for ln in diff.splitlines()
                                                 if ln[:1] in "+-" and ln[:3] not in ("+++", "---"))})
@@ -384,6 +395,18 @@ def _load_results() -> dict[str, dict]:
     return results
 
 
+def _in_subset(res: dict) -> list[str]:
+    """Names of the mutants a run was asked for (its functions' mutants, or all)."""
+    import fnmatch
+    pats = mutant_patterns(res["module"], res["functions"]) if res.get("functions") else ["*"]
+    return [n for n in res.get("statuses", {}) if any(fnmatch.fnmatch(n, pt) for pt in pats)]
+
+
+def _partial(res: dict) -> int:
+    """How many of the mutants a run was asked for it left unchecked (it was stopped early)."""
+    return sum(res["statuses"][n] == "not checked" for n in _in_subset(res))
+
+
 def _score(res: dict) -> dict:
     counts: dict[str, int] = dict(res.get("counts", {}))    # a result kept as counts only
     for s in res.get("statuses", {}).values():
@@ -434,7 +457,11 @@ def write_report(results: dict[str, dict], out: Path) -> None:
         load = res.get("load_average")
         # The 5-minute load average when the run ended (recorded since the iso2631 run).
         load = f"{load[1]:.1f}" if load else ("10-14" if res.get("kept_from") else "not recorded")
-        mutants = str(sc["mutants"]) if not res.get("functions") else f"{sc['tested']} of {sc['mutants']}"
+        mutants = str(sc["mutants"])
+        if res.get("functions"):
+            mutants = f"{len(_in_subset(res))} of {sc['mutants']} (subset)"
+        if "statuses" in res and _partial(res):
+            mutants += f", {sc['tested']} run"
         lines.append(f"| {module} | {mutants} | {killed} | {sc['survived']} | {sc['equivalent']} "
                      f"| {sc['score']:.1f} % | {wall} | {load} | {tests} |")
     live = total["killed"] + total["survived"]
@@ -448,13 +475,16 @@ def write_report(results: dict[str, dict], out: Path) -> None:
     missing = [m for m in PHYSICS_FIRST if m not in results]
     fits, acc = [], 0.0
     for m in PHYSICS_FIRST:
-        if m in results and acc + results[m]["wall_s"] <= 3600:
+        if m in results and acc + results[m]["wall_s"] <= 3600 and not ("statuses" in results[m]
+                                                                         and _partial(results[m])):
             acc += results[m]["wall_s"]
             fits.append(m)
     lines += ["", f"Within about an hour on this machine: {', '.join(fits)} ({acc / 60:.0f} min of first runs; "
               f"`make mutation MODULES=\"{' '.join(fits)}\"`)."]
     if missing:
-        lines += ["", f"Not run in this report: {', '.join(missing)} (`make mutation MODULES=\"{' '.join(missing)}\"`)."]
+        lines += ["", f"Not run in this report: {', '.join(missing)} (`make mutation MODULES=\"{' '.join(missing)}\"`). "
+                  "Their building blocks have tests written against the kinds of mutant the runs above "
+                  "left (tests/test_mutation_<module>.py), not yet measured."]
     lines += ["", "## Survivors", "",
               "Every mutant that no test killed, with its file and line (`mutmut show <name>` in the "
               "module's scratch copy prints the whole diff).", ""]

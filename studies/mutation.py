@@ -211,7 +211,10 @@ NOTES = {
              "tests/test_heights.py. The tests added after it for its survivors (travel names and "
              "levelling against the vehicle file, element kinds and parameter names, each axle's own "
              "equilibrium, the bodies' reference lines, statics without levelling, assemble's arguments, "
-             "the default model, beaming positions) have not been measured by a rerun; 3 survivors are left "
+             "the default model, beaming positions) have not been measured: a rerun of the survivors was "
+             "stopped half-way, and showed that mutmut ties a test only to the functions it calls itself, not "
+             "to those a shared (module-scoped) fixture calls, so the element-table tests now build their own "
+             "model. 3 survivors are left "
              "on purpose: modes() pairs the real eigenvalues of overdamped modes by sorting, and only one "
              "overdamped mode is tested (mutants 29, 35, 37).",
 }

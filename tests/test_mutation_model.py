@@ -135,12 +135,14 @@ def test_cab_point_is_the_cab_rigid_body_motion(model):
     assert np.count_nonzero(row) == 2
 
 
-def test_travel_names_and_levelling_follow_the_vehicle_file(model):
+def test_travel_names_and_levelling_follow_the_vehicle_file():
     """Guards each element's travel fields and levelling: the travel names are the vehicle's
     own parameters and hold the element's travel; the levelled elements are the ones
     data/reference_vehicle.toml marks levelled (the air seat, the cab's rear mount, the four
     air-suspended drive and trailer axles; the steer axle is on steel, the engine, coupling
-    and component mounts have no valve); the axles of a frame share one valve."""
+    and component mounts have no valve); the axles of a frame share one valve. The model is
+    built here, not in a shared fixture, so that the test is tied to build_elements."""
+    model = RideModel(Vehicle.reference())
     v = model.vehicle
     for e in model.elements:
         if e.kind in ("tire", "beaming"):
@@ -211,10 +213,11 @@ def test_reference_given_as_vehicle_or_model_is_the_one_used(model):
     assert abs(a.elements.loc["seat", "offset_m"] - c.elements.loc["seat", "offset_m"]) > 1e-4
 
 
-def test_element_kinds_and_parameter_names(model):
+def test_element_kinds_and_parameter_names():
     """Guards the element table's labels: each element's kind, and its stiffness and damping
     names, which are the vehicle's own parameters holding its k and c (the design variables
-    and the NLP find elements by them)."""
+    and the NLP find elements by them). Built here for the same reason as above."""
+    model = RideModel(Vehicle.reference())
     v = model.vehicle
     kinds = {e.name: e.kind for e in model.elements}
     expected = {"seat": "seat", "cab.front_mount": "cab_mount", "cab.rear_mount": "cab_mount",

@@ -127,11 +127,9 @@ def test_group_errors(groups, field, value, words):
     assert err.field == field and err.value == value and words in err.allowed
 
 
-def renamed(v: Vehicle, names=("front", "rear-a", "rear-b", "trl-a", "trl-b")) -> Vehicle:
-    data = v.to_dict()
-    for axle, name in zip(data["axle"], names):
-        axle["name"] = name
-    return Vehicle.from_dict(data)
+def renamed(v: Vehicle) -> Vehicle:
+    from test_limits import renamed as renamed_axles     # also carries the nonlinear elements over
+    return renamed_axles(v)
 
 
 def test_for_vehicle_keeps_names_when_the_set_uses_every_axle(ref):

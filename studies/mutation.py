@@ -39,26 +39,67 @@ from truckride.provenance import provenance, write_json  # noqa: E402
 
 SCRATCH = ROOT / "results" / "_scratch" / "mutation"
 REPORT = ROOT / "results" / "benchmarks" / "mutation.md"
+#: Each module's last result (statuses, survivors, wall time), kept beside the report as
+#: ``mutation.<module>.json`` so that it can be rewritten on a fresh clone.
+STORE = REPORT.parent
 
 #: Module -> the fast test files whose tests may kill its mutants (slow-marked tests excluded).
 MODULES: dict[str, list[str]] = {
     "iso2631": ["tests/test_iso2631.py", "tests/test_survivors.py"],
     "road": ["tests/test_road.py", "tests/test_survivors.py"],
-    "response": ["tests/test_response.py", "tests/test_survivors.py", "tests/test_properties.py",
+    "response": ["tests/test_response.py", "tests/test_mutation_response.py", "tests/test_survivors.py", "tests/test_properties.py",
                  "tests/test_architecture.py"],
-    "model": ["tests/test_model.py", "tests/test_properties.py", "tests/test_response.py"],
-    "limits": ["tests/test_limits.py"],
-    "pareto": ["tests/test_pareto.py", "tests/test_survivors.py"],
-    "grid": ["tests/test_grid.py", "tests/test_crash_safety.py", "tests/test_survivors.py"],
-    "design": ["tests/test_design.py", "tests/test_survivors.py"],
-    "nlp": ["tests/test_nlp.py", "tests/test_survivors.py"],
+    "model": ["tests/test_model.py", "tests/test_mutation_model.py", "tests/test_heights.py",
+              "tests/test_properties.py", "tests/test_response.py"],
+    "limits": ["tests/test_limits.py", "tests/test_mutation_limits.py"],
+    "pareto": ["tests/test_pareto.py", "tests/test_mutation_pareto.py", "tests/test_survivors.py"],
+    "grid": ["tests/test_grid.py", "tests/test_mutation_grid.py", "tests/test_crash_safety.py", "tests/test_survivors.py"],
+    "design": ["tests/test_design.py", "tests/test_mutation_design.py", "tests/test_survivors.py"],
+    "nlp": ["tests/test_nlp.py", "tests/test_mutation_nlp.py", "tests/test_survivors.py"],
 }
 PHYSICS_FIRST = ("iso2631", "road", "response", "model", "limits", "pareto", "grid", "design", "nlp")
+
+#: Tests left out of every module's runs: they start worker processes (loky, dask). loky keeps
+#: idle workers for 300 s as children of the process that started them, and when one started
+#: in mutmut's own test runs exits, mutmut's wait for its next mutant process gets that pid
+#: and stops with a KeyError (mutmut 3.10, workers/isolation.py). The tables they compare,
+#: serial against parallel, are also compared by tests that stay.
+DESELECT = (
+    "tests/test_properties.py::test_grid_table_independent_of_chunk_size_and_workers",
+    "tests/test_grid.py::test_dask_cluster_loky_and_sequential_give_identical_tables",
+    "tests/test_nlp.py::test_default_problem_multistart_in_processes_beats_grid",
+    "tests/test_nlp.py::test_parallel_starts_equal_serial",
+)
 
 #: mutmut mutation types left out: the string ones change string literals' case or wrap them
 #: in "XX", which almost only rewords error messages and docstrings (the tests match messages
 #: by the field name they must contain, not by their wording).
 DISABLED = ("string",)
+
+#: Modules whose every mutant does not fit in a session: the functions mutated by default
+#: (``--all-functions`` for all), the ones whose bugs would change a result.
+SUBSETS: dict[str, list[str]] = {
+    # The evaluator's core: grid, outputs, the batched solve, the Woodbury design update, the
+    # mean squares, and the result's PSD and RMS readers. Left out: band_rms (158 mutants; its
+    # tests integrate bands afresh), psd_function, to_pandas, summary, naive_transfer (the
+    # benchmark baseline), dof_specs, frequency_response, ride, kmh_to_ms, as_model.
+    "response": ["FrequencyGrid.*", "output_specs", "axle_delays", "_output_operator", "direct_transfer",
+                 "RideEvaluator.*", "RideResult.psd", "RideResult.rms", "RideResult.weighted_rms",
+                 "RideResult._col", "output_locations"],
+    # The front filter and the compromise picks. Left out: the epsilon-constraint sweep
+    # (_bounded_columns, _pick_starts, _solve_nlp, _slsqp, _solve_slsqp, minimise_quantity,
+    # epsilon_sweep), whose tests solve SLSQP and IPOPT sweeps for about 100 s per mutant.
+    "pareto": ["_as_min_matrix", "non_dominated_mask", "non_dominated", "grid_front", "_xy", "knee",
+               "BaselinePosition.*", "baseline_position", "sweep_bounds", "sweep_front"],
+    # Grid construction, chunk bookkeeping and the pick of the best row. Left out: run_grid and
+    # the evaluation and result functions, whose tests evaluate grids for seconds per mutant.
+    "grid": ["level_counts", "grid_levels", "grid_designs", "default_chunk_size", "_check_n_jobs",
+             "_chunk_path", "_write_text_atomic", "_prepare_chunk_dir", "non_dominated", "pick_best"],
+    # The NLP's option handling, start points and messages; the formulation itself (RideNLP,
+    # _Dynamics, the Woodbury frequency terms, optimise) builds CasADi functions for seconds to
+    # minutes per test. Not measured yet.
+    "nlp": ["_resolve_options", "solver_options", "latin_hypercube_starts", "_message", "_casadi_error"],
+}
 
 #: Surviving mutants that cannot change any result, by mutant name, with the reason.
 EQUIVALENT: dict[str, str] = {
@@ -102,21 +143,80 @@ EQUIVALENT: dict[str, str] = {
         "a phase the uniform draw hits with probability 0",
     "truckride.road.x_synthesize_profile__mutmut_77": "n_max >= and > the Nyquist bound differ only "
         "at n_max == nyquist * (1 + 1e-12) exactly",
+    # model
+    **{f"truckride.model.xǁRideModelǁmodes__mutmut_{i}": "> and >= (<= and <) differ only for an "
+       "eigenvalue whose imaginary part is exactly 1e-9 max|lambda|" for i in (8, 22)},
+    **{f"truckride.model.xǁRideModelǁmodes__mutmut_{i}": "a threshold of 1e-9 / max|lambda| instead of "
+       "1e-9 max|lambda|: LAPACK returns the real eigenvalues of a real matrix with imaginary part exactly "
+       "0 and the damped ones far above either threshold" for i in (9, 23)},
+    **{f"truckride.model.xǁRideModelǁmodes__mutmut_{i}": "sorting the rows as tuples: their first items, "
+       "the natural frequencies, are distinct, so the order is the same" for i in (51, 53)},
+    "truckride.model.xǁRideModelǁstatics__mutmut_14": "solves the statics of the vehicle itself again "
+        "instead of reusing them: the same X_ref",
+    "truckride.model.xǁRideModelǁstatics__mutmut_25": "static_offset does not read its table argument",
+    **{f"truckride.model.x_solve_statics__mutmut_{i}": "k converted without dtype: every caller passes "
+       "float stiffnesses, and integers would give the same solve" for i in (6, 8)},
+    **{f"truckride.model.x_beam_mode_shape__mutmut_{i}": "xi converted without dtype: multiplied by the "
+       "float BETA_L at once, so integer positions give the same floats" for i in (4, 6)},
+    **{f"truckride.model.x_mass_matrix__mutmut_{i}": "the diagonal is a list of float masses already"
+       for i in (5, 7)},
+    **{f"truckride.model.x\u01c1ElementTable\u01c1__init____mutmut_{i}": "a list of Python bools makes a "
+       "bool array without the dtype" for i in (22, 24)},
+    **{f"truckride.model.x\u01c1ElementTable\u01c1assemble__mutmut_{i}": "k or c converted without dtype: "
+       "callers pass float arrays, and integers would give the same products" for i in (6, 8, 14, 16)},
+    "truckride.model.x__frame_point__mutmut_7": "flips the sign of the beaming coordinate in every frame "
+        "point (all go through here): a change of coordinates q -> -q that no result depends on",
+    "truckride.model.x_solve_statics__mutmut_78": "k / free instead of k * free: the same where free = 1; "
+        "the levelled rows it makes infinite (free = 0) are overwritten by the valve forces just below",
+    # response
+    "truckride.response.x\u01c1FrequencyGrid\u01c1fine__mutmut_8": "drops the order argument, whose default "
+        "is the same PANEL_ORDER",
+    **{f"truckride.response.x\u01c1RideEvaluator\u01c1{f}__mutmut_{i}": "speeds converted without dtype: "
+       "integer speeds give the same values (every use divides or multiplies by floats); only the "
+       "cache key's bytes differ" for f in ("transfer", "road_weights") for i in (4, 6)},
+    **{f"truckride.response.x\u01c1RideEvaluator\u01c1absolute_to_delta__mutmut_{i}": "k or c converted "
+       "without dtype: subtracting the float base values gives floats anyway" for i in (3, 5, 8, 10)},
+    **{f"truckride.response.x\u01c1RideEvaluator\u01c1{f}__mutmut_{i}": "the cache is cleared at 64 or 65 "
+       "entries instead of above 64: a memory bound only, the values are recomputed the same"
+       for f in ("road_weights",) for i in (10, 11)},
+    "truckride.response.x\u01c1RideEvaluator\u01c1_road_weights__mutmut_12": "stacks the 1-D per-road "
+        "weights along axis +1 instead of -1: for 1-D arrays the same axis",
+    "truckride.response.x\u01c1RideEvaluator\u01c1mean_squares__mutmut_1": "a default block of 17 designs "
+        "instead of 16: the blocks only bound the memory, each design's values are the same",
+    **{f"truckride.response.x\u01c1RideEvaluator\u01c1mean_squares__mutmut_{i}": "speeds converted without "
+       "dtype, as in transfer: the same values" for i in (5, 7)},
     "truckride.iso2631.xǁ_Integratorǁcumulative__mutmut_24": "at a node f_i, side='left' takes segment "
         "i-1 up to its right end instead of segment i from its left end: the same integral (to rounding)",
 }
 
 #: What the figures of the last full report leave out, by module (printed under the table).
 NOTES = {
-    "iso2631": "The first run's survivors were run again after tests/test_iso2631.py gained the tests "
-               "they pointed to (error fields and values, linear segments, band limits, the log-mean "
-               "case): 209 of the 237 were killed.",
-    "road": "Tests for this run's survivors were added afterwards (tests/test_road.py: the profile "
-            "against a direct harmonic sum, error fields, sample limits); they have not been measured "
-            "by a rerun yet.",
-    "limits": "27 of the survivors are 'no tests': the EU and US limit sets are built when the module "
-              "is imported, before mutmut's per-test bookkeeping starts. The group-spacing test added "
-              "afterwards (tests/test_limits.py) has not been measured by a rerun yet.",
+    "iso2631": "From the run at commit 7895e1d (its per-mutant statuses were not kept, only the counts "
+               "and the survivors): the first run's survivors were run again after tests/test_iso2631.py "
+               "gained the tests they pointed to (error fields and values, linear segments, band limits, "
+               "the log-mean case): 209 of the 237 were killed.",
+    "road": "A full second run, after tests/test_road.py gained the tests the first run's 95 survivors "
+            "pointed to (the profile against a direct harmonic sum, error fields, sample limits); the "
+            "first run scored 80.8 %.",
+    "limits": "A full second run with tests/test_mutation_limits.py (every validation error's field, value "
+              "and rule; the EU builder called directly, since the built-in sets are made at import, "
+              "before mutmut's per-test bookkeeping; spacing tolerance edges); the first run scored 66.2 %.",
+    "response": "Stopped after 13 min (the machine was shared with a full test run): 128 of the 604 "
+                "mutants of the subset below were run, those with the cheapest tests first (mutmut's "
+                "order: the error checks, FrequencyGrid, RideEvaluator's option handling and the start "
+                "of mean_squares); the other 476 are not counted. tests/test_mutation_response.py was "
+                "in place from the start.",
+    "model": "First run, with tests/test_mutation_model.py's first five tests (energy shares against a "
+             "second eigensolver, the overdamped pair, the statics fields and reference, cab points) and "
+             "tests/test_heights.py. The tests added after it for its survivors (travel names and "
+             "levelling against the vehicle file, element kinds and parameter names, each axle's own "
+             "equilibrium, the bodies' reference lines, statics without levelling, assemble's arguments, "
+             "the default model, beaming positions) have not been measured: a rerun of the survivors was "
+             "stopped half-way, and showed that mutmut ties a test only to the functions it calls itself, not "
+             "to those a shared (module-scoped) fixture calls, so the element-table tests now build their own "
+             "model. 3 survivors are left "
+             "on purpose: modes() pairs the real eigenvalues of overdamped modes by sorting, and only one "
+             "overdamped mode is tested (mutants 29, 35, 37).",
 }
 
 STATUS = re.compile(r"^\s*(\S+): (.+)$")
@@ -124,11 +224,12 @@ STATUS = re.compile(r"^\s*(\S+): (.+)$")
 
 def _config(module: str) -> str:
     tests = ", ".join(json.dumps(t) for t in MODULES[module])
+    deselect = "".join(f', "--deselect", {json.dumps(t)}' for t in DESELECT)
     return f"""[tool.mutmut]
 source_paths = ["src"]
 only_mutate = ["src/truckride/{module}.py"]
 pytest_add_cli_args_test_selection = [{tests}]
-pytest_add_cli_args = ["-m", "not slow", "-p", "no:cacheprovider"]
+pytest_add_cli_args = ["-m", "not slow", "-p", "no:cacheprovider"{deselect}]
 also_copy = ["studies"]
 disable_mutation_types = [{", ".join(json.dumps(t) for t in DISABLED)}]
 
@@ -171,7 +272,7 @@ mutants, _ = collect_source_file_mutation_data(mutant_names=[])
 out = {}
 for m, name, code in mutants:
     status = status_by_exit_code[code]
-    diff = "" if status == "killed" else get_diff_for_mutant(name, path=m.path)
+    diff = "" if status in ("killed", "not checked", "skipped") else get_diff_for_mutant(name, path=m.path)
     out[name] = [status, diff]
 json.dump(out, sys.stdout)
 """
@@ -209,12 +310,15 @@ def collect_module(module: str, wall: float) -> dict:
     statuses = {name: sd[0] for name, sd in data.items()}
     survivors = []
     for name, (status, diff) in sorted(data.items()):
-        if status != "killed":
+        if status not in ("killed", "not checked", "skipped"):     # the last two were not run
             survivors.append({"name": name, "status": status, "line": _line_of(module, name, diff),
                               "diff": "\n".join(ln for ln in diff.splitlines()
                                                 if ln[:1] in "+-" and ln[:3] not in ("+++", "---"))})
+    functions_file = work / "functions.json"
     result = {"module": module, "wall_s": wall, "statuses": statuses, "survivors": survivors,
-              "tests": MODULES[module]}
+              "tests": MODULES[module],
+              "functions": json.loads(functions_file.read_text()) if functions_file.exists() else [],
+              "load_average": os.getloadavg()}
     (SCRATCH / f"{module}.json").write_text(json.dumps(result, indent=1))
     return result
 
@@ -223,8 +327,12 @@ def rerun_survivors(module: str) -> dict:
     """Run a module's surviving mutants again against the current tests (after new tests were
     written for them), in its scratch copy; mutmut adds the new tests to its coverage map."""
     work = SCRATCH / module
-    previous = json.loads((SCRATCH / f"{module}.json").read_text())
-    names = [s["name"] for s in previous["survivors"]]
+    if not (work / "mutants").is_dir():
+        raise SystemExit(f"{module}: no finished run in {work} to rerun; run the module first")
+    previous = _load_results()[module]
+    names = [s["name"] for s in previous["survivors"] if s["name"] not in EQUIVALENT]
+    if not names:
+        return previous
     shutil.copytree(ROOT / "tests", work / "tests", dirs_exist_ok=True,
                     ignore=shutil.ignore_patterns("__pycache__", "*.pyc"))
     t0 = time.perf_counter()
@@ -232,45 +340,87 @@ def rerun_survivors(module: str) -> dict:
         _mutmut(work, "run", "--max-children", "1", *names, log=log)
     rerun = time.perf_counter() - t0
     (work / "rerun_s.txt").write_text(f"{rerun}\n")
-    result = merge_rerun(previous, collect_module(module, previous["wall_s"]), rerun)
+    result = merge_rerun(previous, collect_module(module, previous["wall_s"]), rerun, names)
     (SCRATCH / f"{module}.json").write_text(json.dumps(result, indent=1))
     return result
 
 
-def merge_rerun(previous: dict, rerun_result: dict, rerun_s: float) -> dict:
-    """The first run's statuses with those of the rerun survivors replaced (mutmut leaves the
-    mutants it was not asked to run unchecked)."""
-    names = {s["name"] for s in previous["survivors"]}
+def merge_rerun(previous: dict, rerun_result: dict, rerun_s: float, names) -> dict:
+    """The first run's statuses with those of the rerun mutants ``names`` replaced (mutmut
+    leaves the mutants it was not asked to run unchecked); the equivalent survivors are not
+    rerun and keep their first-run entries."""
+    names = set(names)
     result = dict(rerun_result)
     result["statuses"] = {n: (rerun_result["statuses"][n] if n in names else st)
                           for n, st in previous["statuses"].items()}
-    result["survivors"] = [s for s in rerun_result["survivors"] if s["name"] in names]
-    result["first_run_killed"] = sum(st == "killed" for st in previous["statuses"].values())
-    result["rerun_s"] = rerun_s
+    result["survivors"] = sorted([s for s in previous["survivors"] if s["name"] not in names] +
+                                 [s for s in rerun_result["survivors"] if s["name"] in names],
+                                 key=lambda s: s["name"])
+    result["first_run_killed"] = (previous.get("first_run_killed")
+                                  or sum(st == "killed" for st in previous["statuses"].values()))
+    result["rerun_s"] = rerun_s + previous.get("rerun_s", 0.0)
     result["rerun_survivors"] = len(names)
+    result["functions"] = previous.get("functions", [])
+    result["load_average"] = previous.get("load_average")
     return result
 
 
-def run_module(module: str) -> dict:
+def mutant_patterns(module: str, functions) -> list[str]:
+    """mutmut name patterns for some functions of a module: ``f`` for a function, ``C.m`` for a
+    method (``C.*`` for all of a class's)."""
+    out = []
+    for fn in functions:
+        if "." in fn:
+            cls, meth = fn.split(".", 1)
+            out.append(f"truckride.{module}.x\u01c1{cls}\u01c1{meth}__mutmut_*")
+        else:
+            out.append(f"truckride.{module}.x_{fn}__mutmut_*")
+    return out
+
+
+def run_module(module: str, functions=None) -> dict:
     work = _workdir(module)
+    patterns = mutant_patterns(module, functions) if functions else []
     t0 = time.perf_counter()
     with open(work / "mutmut.log", "w") as log:
-        _mutmut(work, "run", "--max-children", "1", log=log)
+        _mutmut(work, "run", "--max-children", "1", *patterns, log=log)
     wall = time.perf_counter() - t0
     (work / "wall_s.txt").write_text(f"{wall}\n")
+    (work / "functions.json").write_text(json.dumps(list(functions or [])))
     return collect_module(module, wall)
 
 
+def _load_results() -> dict[str, dict]:
+    """Each module's last result: the committed one, or a newer one of this checkout's runs."""
+    results = {p.name.split(".")[1]: json.loads(p.read_text()) for p in sorted(STORE.glob("mutation.*.json"))
+               if p.name.split(".")[1] in MODULES}
+    results.update({p.stem: json.loads(p.read_text()) for p in sorted(SCRATCH.glob("*.json"))})
+    return results
+
+
+def _in_subset(res: dict) -> list[str]:
+    """Names of the mutants a run was asked for (its functions' mutants, or all)."""
+    import fnmatch
+    pats = mutant_patterns(res["module"], res["functions"]) if res.get("functions") else ["*"]
+    return [n for n in res.get("statuses", {}) if any(fnmatch.fnmatch(n, pt) for pt in pats)]
+
+
+def _partial(res: dict) -> int:
+    """How many of the mutants a run was asked for it left unchecked (it was stopped early)."""
+    return sum(res["statuses"][n] == "not checked" for n in _in_subset(res))
+
+
 def _score(res: dict) -> dict:
-    counts: dict[str, int] = {}
-    for s in res["statuses"].values():
+    counts: dict[str, int] = dict(res.get("counts", {}))    # a result kept as counts only
+    for s in res.get("statuses", {}).values():
         counts[s] = counts.get(s, 0) + 1
+    n = sum(counts.values())
     killed = counts.get("killed", 0) + counts.get("timeout", 0)
     skipped = counts.get("skipped", 0) + counts.get("not checked", 0)
-    tested = len(res["statuses"]) - skipped
+    tested = n - skipped
     equivalent = sum(1 for s in res["survivors"] if s["name"] in EQUIVALENT)
     live = tested - equivalent
-    return {"mutants": len(res["statuses"]), "tested": tested, "killed": killed, "equivalent": equivalent,
+    return {"mutants": n, "tested": tested, "killed": killed, "equivalent": equivalent,
             "survived": tested - killed - equivalent,
             "score": 100.0 * killed / live if live else float("nan"), "counts": counts}
 
@@ -282,16 +432,19 @@ def write_report(results: dict[str, dict], out: Path) -> None:
              "fast tests (not `slow`) of the listed files that reach the mutated function, fastest first, "
              "until one fails. Score = killed / (tested - equivalent); equivalent mutants are named below "
              "with the reason. mutmut's string mutations (case changes, 'XX' wrapping) are switched off: "
-             "they reword messages and docstrings. Wall times are with the machine's load average at "
-             "10-14 from other work (2 cores), so a quiet machine is faster.", "",
-             "| module | mutants | killed | survived | equivalent | score | wall time | test files |",
-             "|---|---:|---:|---:|---:|---:|---:|---|"]
-    total = {"mutants": 0, "killed": 0, "survived": 0, "equivalent": 0, "wall": 0.0}
+             "they reword messages and docstrings. Tests that start worker processes are left out of every run "
+             f"({', '.join(f'`{t.split(chr(58) * 2)[1]}`' for t in DESELECT)}: mutmut 3.10 stops when an idle "
+             "loky worker of its own test run exits). Wall times depend on the other work on this shared "
+             "2-core machine: the load-average column is the 5-minute load average when the module's run "
+             "ended (iso2631: 10-14 during its run).", "",
+             "| module | mutants | killed | survived | equivalent | score | wall time | load average | test files |",
+             "|---|---:|---:|---:|---:|---:|---:|---:|---|"]
+    total = {"tested": 0, "killed": 0, "survived": 0, "equivalent": 0, "wall": 0.0}
     for module in PHYSICS_FIRST:
         if module not in results:
             continue
         res, sc = results[module], _score(results[module])
-        total["mutants"] += sc["mutants"]
+        total["tested"] += sc["tested"]
         total["killed"] += sc["killed"]
         total["survived"] += sc["survived"]
         total["equivalent"] += sc["equivalent"]
@@ -299,28 +452,42 @@ def write_report(results: dict[str, dict], out: Path) -> None:
         tests = ", ".join(Path(t).name for t in res["tests"])
         wall = f"{res['wall_s'] / 60:.1f} min"
         if res.get("rerun_s"):
-            wall += f" + {res['rerun_s'] / 60:.1f} min (rerun of {res['rerun_survivors']} survivors)"
+            wall += f" + {res['rerun_s'] / 60:.1f} min (rerun of {res['rerun_survivors']} survivor{'s' if res['rerun_survivors'] != 1 else ''})"
             total["wall"] += res["rerun_s"]
         killed = str(sc["killed"])
         if "first_run_killed" in res:
             killed += f" (first run {res['first_run_killed']})"
-        lines.append(f"| {module} | {sc['mutants']} | {killed} | {sc['survived']} | {sc['equivalent']} "
-                     f"| {sc['score']:.1f} % | {wall} | {tests} |")
+        load = res.get("load_average")
+        # The 5-minute load average when the run ended (recorded since the iso2631 run).
+        load = f"{load[1]:.1f}" if load else ("10-14" if res.get("kept_from") else "not recorded")
+        mutants = str(sc["mutants"])
+        if res.get("functions"):
+            mutants = f"{len(_in_subset(res))} of {sc['mutants']} (subset)"
+        if "statuses" in res and _partial(res):
+            mutants += f", {sc['tested']} run"
+        lines.append(f"| {module} | {mutants} | {killed} | {sc['survived']} | {sc['equivalent']} "
+                     f"| {sc['score']:.1f} % | {wall} | {load} | {tests} |")
     live = total["killed"] + total["survived"]
-    lines.append(f"| **all run** | {total['mutants']} | {total['killed']} | {total['survived']} "
+    lines.append(f"| **all run** | {total['tested']} | {total['killed']} | {total['survived']} "
                  f"| {total['equivalent']} | {100.0 * total['killed'] / live if live else float('nan'):.1f} % "
                  f"| {total['wall'] / 60:.1f} min | |")
     lines += [""] + [f"- {m}: {NOTES[m]}" for m in PHYSICS_FIRST if m in results and m in NOTES]
+    lines += [f"- {m}: only the mutants of {', '.join(f'`{f}`' for f in results[m]['functions'])} "
+              f"(`python studies/mutation.py {m} --functions {' '.join(results[m]['functions'])}`; "
+              f"`--all-functions` for all)." for m in PHYSICS_FIRST if results.get(m, {}).get("functions")]
     missing = [m for m in PHYSICS_FIRST if m not in results]
     fits, acc = [], 0.0
     for m in PHYSICS_FIRST:
-        if m in results and acc + results[m]["wall_s"] <= 3600:
+        if m in results and acc + results[m]["wall_s"] <= 3600 and not ("statuses" in results[m]
+                                                                         and _partial(results[m])):
             acc += results[m]["wall_s"]
             fits.append(m)
     lines += ["", f"Within about an hour on this machine: {', '.join(fits)} ({acc / 60:.0f} min of first runs; "
               f"`make mutation MODULES=\"{' '.join(fits)}\"`)."]
     if missing:
-        lines += ["", f"Not run in this report: {', '.join(missing)} (`make mutation MODULES=\"{' '.join(missing)}\"`)."]
+        lines += ["", f"Not run in this report: {', '.join(missing)} (`make mutation MODULES=\"{' '.join(missing)}\"`). "
+                  "Their building blocks have tests written against the kinds of mutant the runs above "
+                  "left (tests/test_mutation_<module>.py), not yet measured."]
     lines += ["", "## Survivors", "",
               "Every mutant that no test killed, with its file and line (`mutmut show <name>` in the "
               "module's scratch copy prints the whole diff).", ""]
@@ -360,6 +527,10 @@ def main(argv=None) -> int:
                     help="run the modules' surviving mutants again against the current tests")
     ap.add_argument("--collect-only", action="store_true",
                     help="re-read the modules' finished mutmut runs (after editing EQUIVALENT)")
+    ap.add_argument("--functions", nargs="+", metavar="NAME",
+                    help="mutate only these functions (f, or C.m for a method, C.* for a class); "
+                         "default: the module's SUBSETS entry, if any")
+    ap.add_argument("--all-functions", action="store_true", help="ignore SUBSETS: every function")
     args = ap.parse_args(argv)
     modules = args.modules or list(PHYSICS_FIRST)
     for m in modules:
@@ -373,12 +544,16 @@ def main(argv=None) -> int:
             elif args.rerun_survivors:
                 res = rerun_survivors(m)
             else:
-                res = run_module(m)
+                res = run_module(m, args.functions or SUBSETS.get(m) if not args.all_functions else None)
             sc = _score(res)
             print(f"{m}: {sc['killed']}/{sc['tested']} killed, {len(res['survivors'])} left, "
                   f"{res['wall_s']:.0f} s", flush=True)
-    results = {p.stem: json.loads(p.read_text()) for p in SCRATCH.glob("*.json")}
+    results = _load_results()
     write_report(results, args.out)
+    if args.out == REPORT:           # the committed report: keep the results it was written from
+        STORE.mkdir(parents=True, exist_ok=True)
+        for m, res in results.items():
+            write_json(STORE / f"mutation.{m}.json", res)
     return 0
 
 

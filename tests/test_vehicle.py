@@ -99,6 +99,6 @@ def test_toml_errors(ref, tmp_path):
     with pytest.raises(ParameterError, match="seat.mass.*missing"):
         Vehicle.from_toml_string(text)
     data = ref.to_dict()
-    data["axle"] = data["axle"][:4]
-    with pytest.raises(ParameterError, match="exactly 5"):
+    data["axle"] = data["axle"][:3]          # the trailer's axles gone: a unit without an axle
+    with pytest.raises(ParameterError, match="number of trailer axles = 0: a trailer takes 1 to 4"):
         Vehicle.from_dict(data)

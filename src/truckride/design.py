@@ -100,7 +100,8 @@ class Variable:
         return self.lower + u * (self.upper - self.lower)
 
 
-#: Parameters the default design space tunes, with bounds as factors of the reference value.
+#: Parameters the default design space tunes on the paper's layout, with bounds as factors of the
+#: reference value (``default_variable_names`` gives them for any layout).
 DEFAULT_VARIABLE_NAMES = (
     "seat.stiffness", "seat.damping",
     "cab.front_mount.stiffness", "cab.front_mount.damping",
@@ -112,10 +113,20 @@ DEFAULT_VARIABLE_NAMES = (
 DEFAULT_FACTORS = (0.25, 4.0)
 
 
-def default_variables(vehicle: Vehicle | None = None, names=DEFAULT_VARIABLE_NAMES,
-                      factors=DEFAULT_FACTORS, levels: int = 3) -> list[Variable]:
-    """Variables for ``names`` with log bounds at ``factors`` times the vehicle's values."""
+def default_variable_names(vehicle: Vehicle | None = None) -> tuple[str, ...]:
+    """The default design space of a vehicle: seat, cab mounts, fifth wheel and the mount of each
+    of its components (stiffness and damping); ``DEFAULT_VARIABLE_NAMES`` on the paper's layout."""
     vehicle = Vehicle.reference() if vehicle is None else vehicle
+    fixed = tuple(n for n in DEFAULT_VARIABLE_NAMES if not n.startswith("component-"))
+    return fixed + tuple(f"{c.name}.{p}" for c in vehicle.components for p in ("stiffness", "damping"))
+
+
+def default_variables(vehicle: Vehicle | None = None, names=None,
+                      factors=DEFAULT_FACTORS, levels: int = 3) -> list[Variable]:
+    """Variables for ``names`` (default :func:`default_variable_names`) with log bounds at
+    ``factors`` times the vehicle's values."""
+    vehicle = Vehicle.reference() if vehicle is None else vehicle
+    names = default_variable_names(vehicle) if names is None else names
     return [Variable(n, vehicle.get(n) * factors[0], vehicle.get(n) * factors[1], "log", levels)
             for n in names]
 
@@ -405,7 +416,8 @@ class DesignProblem:
             variables = [_construct(Variable, v, "variable") for v in config["variables"]]
         elif "design" in config:
             d = dict(config["design"])
-            variables = default_variables(base, tuple(d.pop("names", DEFAULT_VARIABLE_NAMES)),
+            names = d.pop("names", None)
+            variables = default_variables(base, None if names is None else tuple(names),
                                           tuple(d.pop("factors", DEFAULT_FACTORS)), d.pop("levels", 3))
             if d:
                 raise unknown_name_error("design key", next(iter(d)), ("names", "factors", "levels"))

@@ -1,11 +1,12 @@
-"""The 17-DOF vertical ride model: element table, matrices, statics and modes.
+"""The vertical ride model: element table, matrices, statics and modes.
 
 Equations of motion (Walhekar and Burande, eq. 3)::
 
     M X'' + C X' + K X = A U' + B U
 
-with X the 17 DOFs in the paper's order (eq. 4) and U the road elevation under axles 1-5
-(eq. 5). The model is assembled from a table of spring/damper elements. Each element joins
+with X the DOFs (for the paper's layout, its 17 in the order of eq. 4) and U the road elevation
+under each axle (eq. 5). Any layout of :mod:`truckride.vehicle` is built by one generic path,
+:class:`Assembly` (bodies, modal beams, spring/damper elements, road inputs at tyres). The model is assembled from a table of spring/damper elements. Each element joins
 two points whose vertical motion is a fixed linear combination of DOFs, so its extension is
 ``d @ X - u_road`` (``u_road`` only for tyres) with a constant connection vector ``d``.
 Its potential energy ``k (d X - u)^2 / 2`` and Rayleigh dissipation ``c (d X' - u')^2 / 2``
@@ -29,21 +30,22 @@ from functools import cached_property
 import numpy as np
 import pandas as pd
 
-from truckride.vehicle import Frame, Vehicle
+from truckride.errors import ParameterError, unknown_name_error
+from truckride.vehicle import Vehicle
 
 #: Standard acceleration of gravity (m/s^2), CGPM 1901 / ISO 80000-3.
 GRAVITY = 9.80665
 
-#: The 17 DOFs in the paper's eq. 4 order.
+#: The 17 DOFs of the paper's layout in its eq. 4 order (a vehicle's own: ``RideModel.dofs``).
 DOFS: tuple[str, ...] = (
     "z_s", "z_c", "theta_c", "z_E", "z_T", "theta_T", "q_T", "z_Tlr", "theta_Tlr", "q_Tlr",
     "z_1", "z_2", "z_3", "z_4", "z_5", "z_c1", "z_c2",
 )
 N_DOF = len(DOFS)
-_I = {name: i for i, name in enumerate(DOFS)}
-#: Road inputs, one under each axle (paper eq. 5).
+#: Road inputs of the paper's layout, one under each axle (paper eq. 5).
 INPUTS: tuple[str, ...] = ("z_R1", "z_R2", "z_R3", "z_R4", "z_R5")
-#: DOFs that are vertical translations (carry weight); the rest are pitch or beaming.
+#: DOFs of the paper's layout that are vertical translations (carry weight); the rest are pitch
+#: or beaming.
 HEAVE_DOFS = tuple(d for d in DOFS if d.startswith("z_"))
 
 #: First free-free bending mode of a uniform beam: beta L and sigma (Blevins, Formulas for
@@ -111,46 +113,170 @@ class Element:
 
 
 ELEMENT_KINDS = ("seat", "cab_mount", "engine_mount", "fifth_wheel", "suspension", "tire",
-                 "component_mount", "beaming")
+                 "component_mount", "beaming", "spring")
 
 
-def _unit(dof: str) -> np.ndarray:
-    v = np.zeros(N_DOF)
-    v[_I[dof]] = 1.0
-    return v
+# ---------------------------------------------------------------------- generic assembly
+@dataclass(frozen=True)
+class Body:
+    """A body of an :class:`Assembly`: its DOF names and where its points are.
+
+    A point at ``x`` moves ``z - (x - x_cg) theta + phi((x - x_front) / length) q``: heave, pitch
+    (nose-up positive, x rearward) if ``theta`` is set, and the first free-free bending mode
+    ``phi`` (:func:`beam_mode_shape`) if ``q`` is set. A point mass has neither.
+    """
+
+    name: str
+    z: str
+    x_cg: float
+    theta: str | None = None
+    q: str | None = None
+    x_front: float = 0.0
+    length: float = 1.0
+
+    def point(self, x: float) -> dict[str, float]:
+        """Vertical motion of the point at ``x`` as DOF coefficients."""
+        terms = {self.z: 1.0}
+        if self.theta is not None:
+            terms[self.theta] = -(x - self.x_cg)
+        if self.q is not None:
+            terms[self.q] = beam_mode_shape((x - self.x_front) / self.length)
+        return terms
 
 
-def _frame_point(frame: Frame, x: float, z: str, theta: str, q: str) -> np.ndarray:
-    """Vertical motion of the point at ``x`` on a frame, as a row over the DOFs."""
-    v = _unit(z) - (x - frame.x_cg) * _unit(theta)
-    return v + beam_mode_shape((x - frame.x_front) / frame.length) * _unit(q)
+class Assembly:
+    """Rigid bodies, modal beams and spring/damper elements, with road inputs at tyres.
+
+    The one assembly path of the toolkit: the truck builder (:func:`build_assembly`) and the
+    validation cases (a quarter car, a half car) are all made with it. DOFs are numbered in the
+    order their bodies are added; an element joins two points (``terms`` minus ``other``, DOF
+    coefficients from :meth:`Body.point`) and, for a tyre, the road input under it.
+
+    Examples
+    --------
+    A quarter car (sprung mass on a suspension on an unsprung mass on a tyre):
+
+    >>> a = Assembly()
+    >>> body = a.add_body("body", "z_s", 400.0, x_cg=0.0)
+    >>> wheel = a.add_body("wheel", "z_u", 40.0, x_cg=0.0)
+    >>> road = a.add_input("z_R1", x=0.0, axle="wheel")
+    >>> a.add_element("suspension", "suspension", 0.0, body.point(0.0), 2e4, 1.5e3, other=wheel.point(0.0))
+    >>> a.add_element("wheel.tire", "tire", 0.0, wheel.point(0.0), 2e5, 0.0, road=road)
+    >>> model = RideModel.from_assembly(a, accelerations={"body": "z_s"})
+    """
+
+    def __init__(self):
+        self.dofs: list[str] = []
+        self.masses: list[float] = []
+        #: Heave DOFs (carry weight) with the x of their body's CG.
+        self.heave: dict[str, float] = {}
+        self.bodies: dict[str, Body] = {}
+        self.inputs: list[str] = []
+        self.input_x: list[float] = []
+        self.input_axle: list[str] = []
+        self._elements: list[tuple] = []
+
+    def _dof(self, name: str, mass: float) -> None:
+        if name in self.dofs:
+            raise ParameterError("dof", name, "is already a DOF of the assembly; DOF names must be unique")
+        if not (math.isfinite(mass) and mass > 0):
+            raise ParameterError(f"{name} mass", mass, "must be a finite mass or inertia > 0")
+        self.dofs.append(name)
+        self.masses.append(float(mass))
+
+    def add_body(self, name: str, z: str, mass: float, x_cg: float, theta: str | None = None,
+                 pitch_inertia: float | None = None, q: str | None = None, modal_mass: float | None = None,
+                 x_front: float = 0.0, length: float = 1.0) -> Body:
+        """Add a body: a point mass (``z``), a rigid body (``theta`` too) or a frame with its first
+        bending mode (``q`` too, modal mass normalised so that phi^2 integrates to the length)."""
+        self._dof(z, mass)
+        self.heave[z] = float(x_cg)
+        if theta is not None:
+            self._dof(theta, pitch_inertia)
+        if q is not None:
+            self._dof(q, modal_mass)
+        body = Body(name, z, float(x_cg), theta, q, float(x_front), float(length))
+        self.bodies[name] = body
+        return body
+
+    def add_input(self, name: str, x: float, axle: str) -> int:
+        """Add a road input at ``x`` (m) under ``axle``; returns its index."""
+        self.inputs.append(name)
+        self.input_x.append(float(x))
+        self.input_axle.append(axle)
+        return len(self.inputs) - 1
+
+    def add_element(self, name: str, kind: str, x: float, terms: dict, stiffness: float, damping: float,
+                    stiffness_name: str | None = None, damping_name: str | None = None, other: dict | None = None,
+                    road: int | None = None, **extra) -> None:
+        """Add a spring/damper whose extension is ``terms X - other X - u_road``.
+
+        ``extra`` takes the travel and levelling fields of :class:`Element`.
+        """
+        self._elements.append((name, kind, float(x), dict(terms), dict(other or {}), road, float(stiffness),
+                               float(damping), stiffness_name, damping_name, extra))
+
+    def add_modal(self, body: Body, frequency_hz: float, damping_ratio: float, modal_mass: float) -> None:
+        """The bending mode's own stiffness and damping, as an element on ``q``.
+
+        Modal stiffness and damping of a single-DOF mode: k = m w^2, c = 2 zeta m w.
+        """
+        omega = 2 * np.pi * frequency_hz
+        self.add_element(f"{body.name}.beaming", "beaming", body.x_front + body.length / 2, {body.q: 1.0},
+                         modal_mass * omega**2, 2 * damping_ratio * modal_mass * omega)
+
+    def row(self, terms: dict) -> np.ndarray:
+        """DOF coefficients as a row over :attr:`dofs`."""
+        out = np.zeros(len(self.dofs))
+        index = {d: i for i, d in enumerate(self.dofs)}
+        for dof, coef in terms.items():
+            out[index[dof]] += coef
+        return out
+
+    def elements(self) -> list[Element]:
+        """The element table, connection vectors over the final DOF list."""
+        out = []
+        for name, kind, x, terms, other, road, k, c, kn, cn, extra in self._elements:
+            d = self.row(terms) - self.row(other) if other else self.row(terms)
+            out.append(Element(name, kind, x, d, road, k, c, kn, cn, **extra))
+        return out
+
+    def mass_matrix(self) -> np.ndarray:
+        """Diagonal mass matrix (kg, kg m^2 on pitch, modal mass on bending)."""
+        return np.diag(np.asarray(self.masses, dtype=float))
 
 
-def _cab_point(vehicle: Vehicle, x: float) -> np.ndarray:
-    return _unit("z_c") - (x - vehicle.cab.x_cg) * _unit("theta_c")
+def dof_names(vehicle: Vehicle) -> tuple[str, ...]:
+    """The DOFs of a vehicle's layout, in the paper's eq. 4 order generalised.
+
+    Seat, cab (heave, pitch), engine, tractor frame (heave, pitch, bending), trailer frame (heave,
+    pitch, bending), axles z_1..z_n front to rear, components z_c1..z_cm. A frame whose bending
+    mode is off has no q. The paper's layout gives exactly :data:`DOFS`.
+    """
+    return tuple(build_assembly(vehicle).dofs)
 
 
-def tractor_point(vehicle: Vehicle, x: float) -> np.ndarray:
-    """Connection row of the point at ``x`` on the tractor frame."""
-    return _frame_point(vehicle.tractor_frame, x, "z_T", "theta_T", "q_T")
-
-
-def trailer_point(vehicle: Vehicle, x: float) -> np.ndarray:
-    """Connection row of the point at ``x`` on the trailer frame."""
-    return _frame_point(vehicle.trailer_frame, x, "z_Tlr", "theta_Tlr", "q_Tlr")
-
-
-def cab_point(vehicle: Vehicle, x: float) -> np.ndarray:
-    """Connection row of the point at ``x`` on the cab."""
-    return _cab_point(vehicle, x)
-
-
-def build_elements(vehicle: Vehicle) -> list[Element]:
-    """The element table of ``vehicle``: every spring/damper with its connection vector."""
+def build_assembly(vehicle: Vehicle) -> Assembly:
+    """The truck as an :class:`Assembly`: bodies, road inputs and elements of ``vehicle``."""
     v = vehicle
-    out: list[Element] = []
+    a = Assembly()
+    seat = a.add_body("seat", "z_s", v.seat.mass, v.seat.x)
+    cab = a.add_body("cab", "z_c", v.cab.mass, v.cab.x_cg, "theta_c", v.cab.pitch_inertia)
+    engine = a.add_body("engine", "z_E", v.engine.mass, v.engine.x)
+    frames = {}
+    for frame_name, suffix in (("tractor_frame", "T"), ("trailer_frame", "Tlr")):
+        f = getattr(v, frame_name)
+        bend = f.bending_mode
+        frames[frame_name] = a.add_body(frame_name, f"z_{suffix}", f.mass, f.x_cg, f"theta_{suffix}",
+                                        f.pitch_inertia, f"q_{suffix}" if bend else None,
+                                        f.beaming_mass if bend else None, f.x_front, f.length)
+    tractor, trailer = frames["tractor_frame"], frames["trailer_frame"]
+    wheels = [a.add_body(ax.name, f"z_{i + 1}", ax.mass, ax.x) for i, ax in enumerate(v.axles)]
+    comps = [a.add_body(c.name, f"z_c{j + 1}", c.mass, c.x) for j, c in enumerate(v.components)]
+    for i, ax in enumerate(v.axles):
+        a.add_input(f"z_R{i + 1}", ax.x, ax.name)
 
-    def add(name, kind, x, d, k, c, k_name, c_name, road=None, part=None, prefix="", valve=None):
+    def add(name, kind, x, terms, other, k, c, k_name, c_name, road=None, part=None, prefix="", valve=None):
         # ``part`` holds the travel and levelling fields, named ``<prefix>bump_travel`` etc.
         extra = {}
         if part is not None:
@@ -160,43 +286,61 @@ def build_elements(vehicle: Vehicle) -> list[Element]:
                          bump_travel=float(getattr(part, f"{prefix}bump_travel")),
                          rebound_travel=float(getattr(part, f"{prefix}rebound_travel")),
                          travel_names=(f"{owner}.{prefix}bump_travel", f"{owner}.{prefix}rebound_travel"))
-        out.append(Element(name, kind, float(x), d, road, float(k), float(c), k_name, c_name, **extra))
+        a.add_element(name, kind, x, terms, k, c, k_name, c_name, other=other, road=road, **extra)
 
-    add("seat", "seat", v.seat.x, _unit("z_s") - _cab_point(v, v.seat.x),
+    add("seat", "seat", v.seat.x, seat.point(v.seat.x), cab.point(v.seat.x),
         v.seat.stiffness, v.seat.damping, "seat.stiffness", "seat.damping", part=v.seat)
     for m in ("front_mount", "rear_mount"):
         mount = getattr(v.cab, m)
-        add(f"cab.{m}", "cab_mount", mount.x, _cab_point(v, mount.x) - tractor_point(v, mount.x),
+        add(f"cab.{m}", "cab_mount", mount.x, cab.point(mount.x), tractor.point(mount.x),
             mount.stiffness, mount.damping, f"cab.{m}.stiffness", f"cab.{m}.damping", part=mount)
     e = v.engine
-    add("engine.mount", "engine_mount", e.x, _unit("z_E") - tractor_point(v, e.x),
+    add("engine.mount", "engine_mount", e.x, engine.point(e.x), tractor.point(e.x),
         e.mount_stiffness, e.mount_damping, "engine.mount_stiffness", "engine.mount_damping",
         part=e, prefix="mount_")
     fw = v.fifth_wheel
-    add("fifth_wheel", "fifth_wheel", fw.x, trailer_point(v, fw.x) - tractor_point(v, fw.x),
+    add("fifth_wheel", "fifth_wheel", fw.x, trailer.point(fw.x), tractor.point(fw.x),
         fw.stiffness, fw.damping, "fifth_wheel.stiffness", "fifth_wheel.damping", part=fw)
-    for i, a in enumerate(v.axles):
-        on_tractor = i < len(v.tractor_axles)
-        frame_row = tractor_point(v, a.x) if on_tractor else trailer_point(v, a.x)
-        z = _unit(f"z_{i + 1}")
-        add(f"{a.name}.suspension", "suspension", a.x, frame_row - z, a.suspension_stiffness,
-            a.suspension_damping, f"{a.name}.suspension_stiffness", f"{a.name}.suspension_damping",
-            part=a, prefix="suspension_",
-            valve="tractor_frame.axles" if on_tractor else "trailer_frame.axles")
-        add(f"{a.name}.tire", "tire", a.x, z, a.tire_stiffness, a.tire_damping,
-            f"{a.name}.tire_stiffness", f"{a.name}.tire_damping", road=i)
-    for j, comp in enumerate(v.components):
-        add(f"{comp.name}.mount", "component_mount", comp.x,
-            _unit(f"z_c{j + 1}") - trailer_point(v, comp.x), comp.stiffness, comp.damping,
-            f"{comp.name}.stiffness", f"{comp.name}.damping", part=comp)
-    for frame_name, q in (("tractor_frame", "q_T"), ("trailer_frame", "q_Tlr")):
+    for i, (ax, wheel) in enumerate(zip(v.axles, wheels)):
+        frame = tractor if ax.unit == "tractor" else trailer
+        add(f"{ax.name}.suspension", "suspension", ax.x, frame.point(ax.x), wheel.point(ax.x),
+            ax.suspension_stiffness, ax.suspension_damping, f"{ax.name}.suspension_stiffness",
+            f"{ax.name}.suspension_damping", part=ax, prefix="suspension_", valve=f"{frame.name}.axles")
+        add(f"{ax.name}.tire", "tire", ax.x, wheel.point(ax.x), None, ax.tire_stiffness, ax.tire_damping,
+            f"{ax.name}.tire_stiffness", f"{ax.name}.tire_damping", road=i)
+    for comp, body in zip(v.components, comps):
+        add(f"{comp.name}.mount", "component_mount", comp.x, body.point(comp.x), trailer.point(comp.x),
+            comp.stiffness, comp.damping, f"{comp.name}.stiffness", f"{comp.name}.damping", part=comp)
+    for frame_name, body in frames.items():
         f = getattr(v, frame_name)
-        omega = 2 * np.pi * f.beaming_frequency
-        # Modal stiffness and damping of a single-DOF mode: k = m w^2, c = 2 zeta m w.
-        add(f"{frame_name}.beaming", "beaming", f.x_front + f.length / 2, _unit(q),
-            f.beaming_mass * omega**2, 2 * f.beaming_damping_ratio * f.beaming_mass * omega,
-            None, None)
-    return out
+        if body.q is not None:
+            a.add_modal(body, f.beaming_frequency, f.beaming_damping_ratio, f.beaming_mass)
+    return a
+
+
+def build_elements(vehicle: Vehicle) -> list[Element]:
+    """The element table of ``vehicle``: every spring/damper with its connection vector."""
+    return build_assembly(vehicle).elements()
+
+
+def _point(vehicle: Vehicle, body: str, x: float) -> np.ndarray:
+    a = build_assembly(vehicle)
+    return a.row(a.bodies[body].point(x))
+
+
+def tractor_point(vehicle: Vehicle, x: float) -> np.ndarray:
+    """Connection row of the point at ``x`` on the tractor frame."""
+    return _point(vehicle, "tractor_frame", x)
+
+
+def trailer_point(vehicle: Vehicle, x: float) -> np.ndarray:
+    """Connection row of the point at ``x`` on the trailer frame."""
+    return _point(vehicle, "trailer_frame", x)
+
+
+def cab_point(vehicle: Vehicle, x: float) -> np.ndarray:
+    """Connection row of the point at ``x`` on the cab."""
+    return _point(vehicle, "cab", x)
 
 
 def height_points(vehicle: Vehicle) -> dict[str, tuple[np.ndarray, float, float]]:
@@ -212,6 +356,16 @@ def height_points(vehicle: Vehicle) -> dict[str, tuple[np.ndarray, float, float]
     v, g = vehicle, vehicle.geometry
     tf, tr = v.tractor_frame, v.trailer_frame
     fm, rm = v.cab.front_mount.x, v.cab.rear_mount.x
+    asm = build_assembly(v)
+
+    def tractor_point(_, x):
+        return asm.row(asm.bodies["tractor_frame"].point(x))
+
+    def trailer_point(_, x):
+        return asm.row(asm.bodies["trailer_frame"].point(x))
+
+    def _cab_point(_, x):
+        return asm.row(asm.bodies["cab"].point(x))
 
     def line(x, x0, h0, x1, h1):
         return h0 + (h1 - h0) * (x - x0) / (x1 - x0)
@@ -232,7 +386,7 @@ def height_points(vehicle: Vehicle) -> dict[str, tuple[np.ndarray, float, float]
     out["tractor_frame@cab.rear_mount"] = frame(rm)
     out["cab_floor_front"] = (_cab_point(v, fm), fm, g.cab_floor_front)
     out["cab_floor_rear"] = (_cab_point(v, rm), rm, g.cab_floor_rear)
-    out["seat_h_point"] = (_unit("z_s"), v.seat.x, g.seat_h_point)
+    out["seat_h_point"] = (asm.row({"z_s": 1.0}), v.seat.x, g.seat_h_point)
     return out
 
 
@@ -263,19 +417,13 @@ def attitude(heights, x: dict, ops=np) -> dict:
 
 def mass_matrix(vehicle: Vehicle) -> np.ndarray:
     """Diagonal mass matrix (kg, kg m^2 on pitch, modal mass on beaming), paper eq. 3."""
-    v = vehicle
-    diag = [v.seat.mass, v.cab.mass, v.cab.pitch_inertia, v.engine.mass,
-            v.tractor_frame.mass, v.tractor_frame.pitch_inertia, v.tractor_frame.beaming_mass,
-            v.trailer_frame.mass, v.trailer_frame.pitch_inertia, v.trailer_frame.beaming_mass,
-            *(a.mass for a in v.axles), *(c.mass for c in v.components)]
-    return np.diag(np.asarray(diag, dtype=float))
+    return build_assembly(vehicle).mass_matrix()
 
 
 def body_x(vehicle: Vehicle) -> np.ndarray:
-    """Longitudinal CG position of the body of each heave DOF (m), in ``HEAVE_DOFS`` order."""
-    v = vehicle
-    return np.array([v.seat.x, v.cab.x_cg, v.engine.x, v.tractor_frame.x_cg, v.trailer_frame.x_cg,
-                     *(a.x for a in v.axles), *(c.x for c in v.components)])
+    """Longitudinal CG position of the body of each heave DOF (m), in the model's heave order
+    (``RideModel.heave_dofs``; ``HEAVE_DOFS`` for the paper's layout)."""
+    return np.array(list(build_assembly(vehicle).heave.values()))
 
 
 def static_offset(table: ElementTable, extension, reference_extension):
@@ -305,12 +453,14 @@ class ElementTable:
     assemble through this one table.
     """
 
-    def __init__(self, elements: list[Element]):
+    def __init__(self, elements: list[Element], n_inputs: int | None = None):
         self.elements = list(elements)
         self.names = [e.name for e in elements]
         self.kinds = np.array([e.kind for e in elements])
-        self.D = np.array([e.d for e in elements])                      # (ne, 17)
-        self.R = np.zeros((len(elements), len(INPUTS)))                  # tyre -> road input
+        self.D = np.array([e.d for e in elements])                      # (ne, n_dof)
+        if n_inputs is None:
+            n_inputs = 1 + max((e.road for e in elements if e.road is not None), default=-1)
+        self.R = np.zeros((len(elements), n_inputs))                     # tyre -> road input
         for i, e in enumerate(elements):
             if e.road is not None:
                 self.R[i, e.road] = 1.0
@@ -447,7 +597,11 @@ class Statics:
 
 
 class RideModel:
-    """The 17-DOF ride model of a vehicle: matrices, statics and modes.
+    """The ride model of a vehicle: matrices, statics and modes.
+
+    The DOFs follow the vehicle's layout (:func:`dof_names`); the paper's layout has the 17 of
+    :data:`DOFS`. :meth:`from_assembly` builds a model of any :class:`Assembly` (statics then
+    give forces and tyre loads but no ride heights).
 
     Parameters
     ----------
@@ -456,25 +610,59 @@ class RideModel:
 
     Attributes
     ----------
-    M, C, K : ndarray, shape (17, 17)
+    M, C, K : ndarray, shape (n_dof, n_dof)
         Mass, damping and stiffness matrices (paper eq. 3).
-    A, B : ndarray, shape (17, 5)
+    A, B : ndarray, shape (n_dof, n_axle)
         Road input damping and stiffness matrices (paper eq. 3).
     dofs, inputs : tuple of str
         Labels of X (paper eq. 4) and of U (eq. 5).
-    axle_x : ndarray, shape (5,)
-        Axle positions (m).
+    heave_dofs : tuple of str
+        The DOFs that are vertical translations of a body (carry weight).
+    axle_x : ndarray, shape (n_axle,)
+        Axle (road input) positions (m).
+    axle_names : tuple of str
+        The axle over each road input.
+    accelerations : dict of str to str
+        Acceleration output locations and their DOF (seat, cab, engine, tractor, trailer and
+        each component for a vehicle).
     """
-
-    dofs = DOFS
-    inputs = INPUTS
 
     def __init__(self, vehicle: Vehicle | None = None):
         self.vehicle = Vehicle.reference() if vehicle is None else vehicle
-        self.table = ElementTable(build_elements(self.vehicle))
-        self.M = mass_matrix(self.vehicle)
+        v = self.vehicle
+        acc = {"seat": "z_s", "cab": "z_c", "engine": "z_E", "tractor": "z_T", "trailer": "z_Tlr"}
+        acc.update({c.name: f"z_c{j + 1}" for j, c in enumerate(v.components)})
+        self._setup(build_assembly(v), acc)
+
+    @classmethod
+    def from_assembly(cls, assembly: Assembly, accelerations: dict[str, str] | None = None) -> RideModel:
+        """A model of any assembly; ``accelerations`` names its acceleration outputs (location ->
+        DOF; default every heave DOF by its own name)."""
+        if not assembly.inputs:
+            raise ParameterError("assembly inputs", 0, "needs at least one road input (add_input)")
+        model = cls.__new__(cls)
+        model.vehicle = None
+        model._setup(assembly, dict(accelerations) if accelerations else {d: d for d in assembly.heave})
+        return model
+
+    def _setup(self, assembly: Assembly, accelerations: dict[str, str]) -> None:
+        self.assembly = assembly
+        self.dofs = tuple(assembly.dofs)
+        self.inputs = tuple(assembly.inputs)
+        self.heave_dofs = tuple(assembly.heave)
+        self.axle_names = tuple(assembly.input_axle)
+        for loc, dof in accelerations.items():
+            if dof not in self.dofs:
+                raise unknown_name_error(f"acceleration location {loc!r} DOF", dof, self.dofs)
+        self.accelerations = accelerations
+        self.table = ElementTable(assembly.elements(), len(self.inputs))
+        self.M = assembly.mass_matrix()
         self.K, self.C, self.A, self.B = self.table.assemble()
-        self.axle_x = np.array([a.x for a in self.vehicle.axles])
+        self.axle_x = np.array(assembly.input_x)
+
+    @property
+    def n_dof(self) -> int:
+        return len(self.dofs)
 
     @property
     def elements(self) -> list[Element]:
@@ -485,11 +673,18 @@ class RideModel:
 
         Beaming gets none because phi integrates to zero over a uniform frame.
         """
-        f = np.zeros(N_DOF)
-        for dof in HEAVE_DOFS:
-            i = _I[dof]
+        f = np.zeros(self.n_dof)
+        for dof in self.heave_dofs:
+            i = self.dofs.index(dof)
             f[i] = -self.M[i, i] * GRAVITY
         return f
+
+    @property
+    def total_mass(self) -> float:
+        """Sum of the masses of every body (kg)."""
+        if self.vehicle is not None:
+            return self.vehicle.total_mass
+        return float(sum(self.M[self.dofs.index(d), self.dofs.index(d)] for d in self.heave_dofs))
 
     def statics(self, reference: RideModel | Vehicle | None = None) -> Statics:
         """Static equilibrium under gravity on a flat road, with levelling (:func:`solve_statics`).
@@ -507,7 +702,12 @@ class RideModel:
         X_ref = X if ref is self else solve_statics(ref.table, ref.gravity_load())[0]
         t = self.table
         extension = t.D @ X
-        offset = static_offset(t, extension, ref.table.D @ X_ref)
+        ref_ext = dict(zip(ref.table.names, ref.table.D @ X_ref))
+        if ref is not self and set(t.names) != set(ref_ext):
+            raise ParameterError("reference", ref.vehicle.layout if ref.vehicle else "assembly",
+                                 "must have the same elements as the vehicle it is the reference of "
+                                 f"({self.vehicle.layout if self.vehicle else 'assembly'})")
+        offset = static_offset(t, extension, np.array([ref_ext[n] for n in t.names]))
         elements = pd.DataFrame({"kind": t.kinds, "x": t.x, "stiffness": t.k, "levelled": t.levelled,
                                  "force_N": force, "deflection_m": -extension, "offset_m": offset,
                                  "bump_travel_m": t.bump_travel - offset,
@@ -516,17 +716,22 @@ class RideModel:
         tyres = elements[elements["kind"] == "tire"]
         axle_loads = pd.DataFrame({"x": tyres["x"].to_numpy(), "load_N": tyres["force_N"].to_numpy(),
                                    "load_kg": tyres["force_N"].to_numpy() / GRAVITY},
-                                  index=pd.Index([a.name for a in self.vehicle.axles], name="axle"))
-        heights, xs = point_heights(self.vehicle, X, ref.vehicle, X_ref)
-        angles = {k: math.degrees(v) for k, v in attitude(heights, xs).items()}
-        return Statics(displacement=pd.Series(X, index=list(DOFS)), elements=elements,
-                       axle_loads=axle_loads, kingpin_load_N=float(elements.loc["fifth_wheel", "force_N"]),
-                       total_mass=self.vehicle.total_mass, heights=pd.Series(heights, name="height_m"),
-                       angles=pd.Series(angles, name="angle_deg"))
+                                  index=pd.Index([self.axle_names[e.road] for e in self.elements if e.kind == "tire"],
+                                                 name="axle"))
+        if self.vehicle is not None and ref.vehicle is not None:
+            heights, xs = point_heights(self.vehicle, X, ref.vehicle, X_ref)
+            angles = {k: math.degrees(v) for k, v in attitude(heights, xs).items()}
+        else:
+            heights, angles = {}, {}
+        kingpin = float(elements.loc["fifth_wheel", "force_N"]) if "fifth_wheel" in t.names else math.nan
+        return Statics(displacement=pd.Series(X, index=list(self.dofs)), elements=elements,
+                       axle_loads=axle_loads, kingpin_load_N=kingpin,
+                       total_mass=self.total_mass, heights=pd.Series(heights, name="height_m", dtype=float),
+                       angles=pd.Series(angles, name="angle_deg", dtype=float))
 
     @cached_property
     def _eig(self):
-        n = N_DOF
+        n = self.n_dof
         Minv = np.diag(1.0 / np.diag(self.M))
         Ass = np.block([[np.zeros((n, n)), np.eye(n)], [-Minv @ self.K, -Minv @ self.C]])
         return np.linalg.eig(Ass)
@@ -548,7 +753,7 @@ class RideModel:
             kinetic-energy share.
         """
         lam, vec = self._eig
-        n = N_DOF
+        n = self.n_dof
         masses = np.diag(self.M)
         rows = []
         osc = np.where(lam.imag > 1e-9 * np.abs(lam).max())[0]
@@ -567,8 +772,8 @@ class RideModel:
             energy = energy / energy.sum()
             j = int(np.argmax(energy))
             rec = {"frequency_hz": wn / (2 * np.pi), "damped_frequency_hz": wd / (2 * np.pi),
-                   "damping_ratio": zeta, "dominant_dof": DOFS[j], "energy_share": energy[j]}
-            rec.update(dict(zip(DOFS, energy)))
+                   "damping_ratio": zeta, "dominant_dof": self.dofs[j], "energy_share": energy[j]}
+            rec.update(dict(zip(self.dofs, energy)))
             records.append(rec)
         df = pd.DataFrame.from_records(records)
         df.index = pd.RangeIndex(1, len(df) + 1, name="mode")

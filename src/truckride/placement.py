@@ -55,7 +55,7 @@ import pandas as pd
 
 from truckride.errors import ParameterError, unknown_name_error
 from truckride.limits import LimitSet, axle_load_margins, limit_set
-from truckride.model import BETA_L, DOFS, GRAVITY, SIGMA, RideModel, beam_mode_shape
+from truckride.model import BETA_L, GRAVITY, SIGMA, RideModel, beam_mode_shape
 from truckride.vehicle import Vehicle
 
 #: Breakpoint spacing (m) of the piecewise-linear global stage; the local stage removes the
@@ -151,8 +151,9 @@ class LoadMap:
         self.vehicle = vehicle
         self.axles = [a.name for a in vehicle.axles]
         self.masses = np.array([c.mass for c in vehicle.components])
-        comp = {DOFS.index(f"z_c{j + 1}") for j in range(len(vehicle.components))}
-        keep = [i for i in range(len(DOFS)) if i not in comp]
+        dofs = model.dofs
+        comp = {dofs.index(f"z_c{j + 1}") for j in range(len(vehicle.components))}
+        keep = [i for i in range(len(dofs)) if i not in comp]
         rows = t.kinds != "component_mount"
         free = rows & ~t.levelled
         D = t.D[:, keep]
@@ -169,8 +170,10 @@ class LoadMap:
         TK = np.linalg.solve(A.T, np.hstack([T, np.zeros((len(T), len(C)))]).T).T[:, :n]   # T X per unit f
         self.base_N = TK @ model.gravity_load()[keep]          # everything but the components
         W = -TK                                                # a downward unit load: f = -p
-        pos = {d: keep.index(DOFS.index(d)) for d in ("z_Tlr", "theta_Tlr", "q_Tlr")}
-        self._uz, self._uth, self._uq = (W[:, pos[d]] for d in ("z_Tlr", "theta_Tlr", "q_Tlr"))
+        # A trailer without its bending mode takes no share through q: a zero column.
+        cols = {d: W[:, keep.index(dofs.index(d))] if d in dofs else np.zeros(len(W))
+                for d in ("z_Tlr", "theta_Tlr", "q_Tlr")}
+        self._uz, self._uth, self._uq = (cols[d] for d in ("z_Tlr", "theta_Tlr", "q_Tlr"))
         tr = vehicle.trailer_frame
         self._x_cg, self._x_front, self._length = tr.x_cg, tr.x_front, tr.length
 

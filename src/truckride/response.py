@@ -31,7 +31,7 @@ import pandas as pd
 
 from truckride import iso2631
 from truckride.errors import ParameterError, unknown_name_error
-from truckride.model import DOFS, RideModel
+from truckride.model import RideModel
 from truckride.road import RoadPSD, get_road
 from truckride.vehicle import Vehicle
 
@@ -153,21 +153,20 @@ def output_specs(model: RideModel) -> list[OutputSpec]:
     DOFs) and each component; the stroke (relative displacement) of every element but
     the tyres and the beaming modes; the dynamic force of each axle's tyres.
     """
-    v = model.vehicle
     zero_u = np.zeros(len(model.inputs))
     out = []
-    acc = {"seat": "z_s", "cab": "z_c", "engine": "z_E", "tractor": "z_T", "trailer": "z_Tlr"}
-    acc.update({c.name: f"z_c{j + 1}" for j, c in enumerate(v.components)})
-    for loc, dof in acc.items():
-        row = np.zeros(len(DOFS))
-        row[DOFS.index(dof)] = 1.0
+    for loc, dof in model.accelerations.items():
+        row = np.zeros(len(model.dofs))
+        row[model.dofs.index(dof)] = 1.0
         out.append(OutputSpec(ACCELERATION, loc, row, zero_u, (0.0, 0.0, 1.0), "m/s^2"))
     for e in model.elements:
         if e.kind in ("tire", "beaming"):
             continue
         out.append(OutputSpec(STROKE, e.name, e.d, zero_u, (1.0, 0.0, 0.0), "m"))
-    for e, axle in zip([e for e in model.elements if e.kind == "tire"], v.axles):
-        out.append(OutputSpec(TYRE_FORCE, axle.name, e.d, -np.eye(len(model.inputs))[e.road],
+    for e in model.elements:
+        if e.kind != "tire":
+            continue
+        out.append(OutputSpec(TYRE_FORCE, model.axle_names[e.road], e.d, -np.eye(len(model.inputs))[e.road],
                               (e.stiffness, e.damping, 0.0), "N"))
     return out
 
@@ -188,7 +187,7 @@ def dof_specs(model: RideModel, quantity: str = "displacement") -> list[OutputSp
 
 def frequency_response(vehicle_or_model: Vehicle | RideModel | None = None, speed_kmh: float = 60.0,
                        grid: FrequencyGrid | None = None, quantity: str = "displacement") -> pd.DataFrame:
-    """Frequency response of all 17 DOFs to the road under the steer axle, with axle delays.
+    """Frequency response of every DOF to the road under the steer axle, with axle delays.
 
     Paper eq. 9: X(jw) / z_R1(jw). Returns a complex DataFrame indexed by frequency (Hz) with
     one column per DOF (``abs()`` gives the transmissibility, ``np.angle`` the phase).
@@ -309,7 +308,8 @@ class RideEvaluator:
         D = table.D[self.design_index]                                               # (r, 17)
         F = B[None] + s[:, None, None] * A[None]                                     # (nf, 17, 5)
         sol = np.linalg.solve(Z0, np.concatenate([F, np.broadcast_to(D.T, (len(f),) + D.T.shape)], axis=2))
-        Xu, ZD = sol[..., :5], sol[..., 5:]
+        n_in = B.shape[1]
+        Xu, ZD = sol[..., :n_in], sol[..., n_in:]
         ox, ou = _output_operator(self.specs, s)
         self._HU = ox @ Xu + ou                                                      # (nf, n_out, 5)
         self._E = ox @ ZD                                                            # (nf, n_out, r)

@@ -1,4 +1,10 @@
-"""Vehicle parameters of the 17-DOF tractor semi-trailer, in SI units.
+"""Vehicle parameters of a tractor semi-trailer, in SI units.
+
+The layout is data: 1-4 tractor axles and 1-4 trailer axles (``[[axle]]`` tables, front to
+rear, each with ``unit = "tractor"`` or ``"trailer"``), 0-6 payload components on the trailer
+frame (``[[component]]``), and a first bending mode per frame that ``bending_mode = false``
+switches off. The paper's layout (Walhekar and Burande: 6x4 tractor, two-axle trailer, two
+components, both bending modes) is the embedded reference and gives the 17-DOF model.
 
 The vehicle is a tree of frozen dataclasses. Every numeric field carries its unit in the
 field metadata (``vehicle.units()`` lists them) and can be reached by a dotted name, e.g.
@@ -103,6 +109,9 @@ class Frame:
     beaming_mass: float = _f("kg", _POSITIVE, "modal mass of the first bending mode (phi^2 integrates to L)")
     beaming_frequency: float = _f("Hz", _POSITIVE, "first free-free bending frequency")
     beaming_damping_ratio: float = _f("1", _RATIO, "modal damping ratio of the bending mode")
+    bending_mode: bool = field(default=True, metadata={
+        "unit": "", "kind": _FLAG, "doc": "model the first free-free bending mode (a DOF q); false "
+                                          "treats the frame as rigid and ignores the beaming_* values"})
 
     @property
     def x_rear(self) -> float:
@@ -138,6 +147,10 @@ class Axle:
     suspension_levelled: bool = _levelled(
         "air suspension with a levelling valve: the levelled axles of one frame share one valve, so "
         "their mean length stays at the design length and they carry equal loads")
+    unit: str | None = field(default=None, metadata={
+        "kind": "unit", "doc": "the frame the axle hangs from, 'tractor' or 'trailer'; if omitted, "
+                               "'tractor' for an axle on the tractor frame (x up to its rear end), "
+                               "else 'trailer'"})
 
 
 @dataclass(frozen=True)
@@ -184,13 +197,19 @@ _SECTIONS: dict[str, type] = {
     "trailer_frame": Frame,
     "geometry": Geometry,
 }
+#: The paper's layout (Walhekar and Burande): a 6x4 tractor, a tandem trailer, two components.
 N_TRACTOR_AXLES, N_TRAILER_AXLES, N_COMPONENTS = 3, 2, 2
 N_AXLES = N_TRACTOR_AXLES + N_TRAILER_AXLES
+#: What a layout may hold: axles per unit (tractor, trailer) and payload components. Four axles
+#: cover every tractor and semi-trailer of Directive 96/53/EC Annex I and 23 CFR 658; six
+#: components keep a placement MILP small.
+MAX_AXLES_PER_UNIT, MAX_COMPONENTS = 4, 6
+UNITS = ("tractor", "trailer")
 
 
 @dataclass(frozen=True)
 class Vehicle:
-    """A cab-over 6x4 tractor with a two-axle semi-trailer and two payload components.
+    """A tractor semi-trailer: seat, cab, engine, tractor and trailer frames, axles, components.
 
     Construct with ``Vehicle.reference()``, ``Vehicle.from_toml(path)`` or
     ``Vehicle.from_dict(data)``; derive variants with ``replace``. Construction validates
@@ -208,7 +227,12 @@ class Vehicle:
     components: tuple[Component, ...]
 
     def __post_init__(self):
-        object.__setattr__(self, "axles", tuple(self.axles))
+        axles = tuple(self.axles)
+        tf = self.tractor_frame
+        if isinstance(tf, Frame):          # an axle without a unit: the tractor's if on its frame
+            axles = tuple(a if not isinstance(a, Axle) or a.unit is not None else dataclasses.replace(
+                a, unit="tractor" if _num(a.x) <= tf.x_rear else "trailer") for a in axles)
+        object.__setattr__(self, "axles", axles)
         object.__setattr__(self, "components", tuple(self.components))
         _validate(self)
 
@@ -260,11 +284,12 @@ class Vehicle:
             if key not in allowed:
                 raise unknown_name_error("vehicle section", key, allowed)
         for key in allowed:
-            if key not in data:
+            if key not in data and key != "component":
                 raise ParameterError(key, None, "section is missing")
+        data = {**data, "component": data.get("component", [])}
         kwargs = {name: _build(kind, data[name], name) for name, kind in _SECTIONS.items()}
-        axles = _build_list(Axle, data["axle"], "axle", N_AXLES)
-        components = _build_list(Component, data["component"], "component", N_COMPONENTS)
+        axles = _build_list(Axle, data["axle"], "axle", 2 * MAX_AXLES_PER_UNIT, minimum=2)
+        components = _build_list(Component, data["component"], "component", MAX_COMPONENTS)
         return cls(**kwargs, axles=axles, components=components)
 
     # ------------------------------------------------------------------ output
@@ -287,7 +312,7 @@ class Vehicle:
         for table, items in (("axle", self.axles), ("component", self.components)):
             for item in items:
                 lines.append(f"[[{table}]]")
-                lines += _toml_body(item)
+                lines += _toml_body(item, self._default_unit(item) if table == "axle" else None)
                 lines.append("")
         return "\n".join(lines)
 
@@ -318,7 +343,7 @@ class Vehicle:
         >>> v = Vehicle.reference().replace({"seat.stiffness": 6e3, "component-1.x": 7.0})
         """
         names = set(self.parameter_names())
-        flags = set(self.flag_names())
+        flags = set(self.flag_names()) | {f"{f}.bending_mode" for f in ("tractor_frame", "trailer_frame")}
         data = self.to_dict()
         for name, value in changes.items():
             if name not in names | flags:
@@ -333,13 +358,14 @@ class Vehicle:
         return Vehicle.from_dict(data)
 
     def flag_names(self) -> list[str]:
-        """Every dotted name of a true/false setting (the levelling flags), in file order."""
+        """Every dotted name of a levelling flag, in file order (``replace`` also takes the frames'
+        ``bending_mode`` switches)."""
         def walk(obj, prefix):
             for f in fields(obj):
                 kind = f.metadata.get("kind")
                 if kind == "table":
                     yield from walk(getattr(obj, f.name), f"{prefix}.{f.name}")
-                elif kind == _FLAG:
+                elif kind == _FLAG and f.name != "bending_mode":
                     yield f"{prefix}.{f.name}"
         out = []
         for name in _SECTIONS:
@@ -355,7 +381,7 @@ class Vehicle:
                 kind = f.metadata.get("kind")
                 if kind == "table":
                     yield from walk(getattr(obj, f.name), f"{prefix}.{f.name}")
-                elif kind not in ("name", _FLAG):
+                elif kind not in ("name", "unit", _FLAG):
                     yield f"{prefix}.{f.name}", f.metadata["unit"]
         out = {}
         for name in _SECTIONS:
@@ -367,11 +393,20 @@ class Vehicle:
     # ------------------------------------------------------------------ convenience
     @property
     def tractor_axles(self) -> tuple[Axle, ...]:
-        return self.axles[:N_TRACTOR_AXLES]
+        return tuple(a for a in self.axles if a.unit == "tractor")
 
     @property
     def trailer_axles(self) -> tuple[Axle, ...]:
-        return self.axles[N_TRACTOR_AXLES:]
+        return tuple(a for a in self.axles if a.unit == "trailer")
+
+    @property
+    def layout(self) -> str:
+        """The layout in words, e.g. ``"3+2 axles, 2 components"``."""
+        return (f"{len(self.tractor_axles)}+{len(self.trailer_axles)} axles, "
+                f"{len(self.components)} component{'s' if len(self.components) != 1 else ''}")
+
+    def _default_unit(self, axle: Axle) -> str:
+        return "tractor" if axle.x <= self.tractor_frame.x_rear else "trailer"
 
     @property
     def total_mass(self) -> float:
@@ -401,6 +436,12 @@ def _build(kind: type, table: Any, prefix: str):
     for f in fields(kind):
         name = f"{prefix}.{f.name}"
         kind_ = f.metadata.get("kind")
+        if kind_ == "unit":
+            value = table.get(f.name)
+            if value is not None and value not in UNITS:
+                raise ParameterError(name, value, "must be 'tractor' or 'trailer'")
+            kwargs[f.name] = value
+            continue
         if kind_ == _FLAG:
             value = table.get(f.name, f.default)
             if not isinstance(value, bool):
@@ -421,10 +462,12 @@ def _build(kind: type, table: Any, prefix: str):
     return kind(**kwargs)
 
 
-def _build_list(kind: type, items: Any, prefix: str, count: int) -> tuple:
-    if not isinstance(items, list) or len(items) != count:
-        n = len(items) if isinstance(items, list) else items
-        raise ParameterError(prefix, n, f"the 17-DOF model needs exactly {count} [[{prefix}]] tables")
+def _build_list(kind: type, items: Any, prefix: str, maximum: int, minimum: int = 0) -> tuple:
+    if not isinstance(items, list):
+        raise ParameterError(prefix, items, f"must be a list of [[{prefix}]] tables")
+    if not minimum <= len(items) <= maximum:
+        raise ParameterError(f"number of [[{prefix}]] tables", len(items),
+                             f"a vehicle takes {minimum} to {maximum}")
     return tuple(_build(kind, item, f"{prefix}[{i}]") for i, item in enumerate(items))
 
 
@@ -436,7 +479,7 @@ def _iter_params(v: Vehicle):
             value = getattr(obj, f.name)
             if kind == "table":
                 yield from walk(value, f"{prefix}.{f.name}")
-            elif kind not in ("name", _FLAG):
+            elif kind not in ("name", "unit", _FLAG):
                 yield f"{prefix}.{f.name}", value
     for name in _SECTIONS:
         yield from walk(getattr(v, name), name)
@@ -456,10 +499,16 @@ def _locate(data: dict, name: str) -> tuple[dict, str]:
     return target, key
 
 
-def _toml_body(obj) -> list[str]:
+def _toml_body(obj, default_unit: str | None = None) -> list[str]:
+    """TOML lines of one table; settings at their default (an axle's inferred unit, a bending
+    mode switched on) are left out, so a file that does not state them reads back the same."""
     lines = []
     for f in fields(obj):
         value = getattr(obj, f.name)
+        if f.metadata.get("kind") == "unit" and value in (None, default_unit):
+            continue
+        if f.name == "bending_mode" and value is True:
+            continue
         if f.metadata.get("kind") == "table":
             inner = ", ".join(f"{g.name} = {_toml_value(getattr(value, g.name))}" for g in fields(value))
             lines.append(f"{f.name} = {{ {inner} }}")
@@ -489,6 +538,11 @@ def _check_value(name: str, value: float, kind: str) -> None:
         raise ParameterError(name, value, "must be in [0, 1) (an underdamped mode)")
 
 
+def _num(value) -> float:
+    """A value for the unit inference, before validation has checked it is a number."""
+    return value if isinstance(value, (int, float)) and not isinstance(value, bool) else math.inf
+
+
 def _check_on(name: str, x: float, lo: float, hi: float, body: str) -> None:
     if not lo <= x <= hi:
         raise ParameterError(name, x, f"must lie on the {body}, between {lo:g} and {hi:g} m")
@@ -499,11 +553,21 @@ def _validate(v: Vehicle) -> None:
     for section in list(_SECTIONS):
         if not isinstance(getattr(v, section), _SECTIONS[section]):
             raise ParameterError(section, getattr(v, section), f"must be a {_SECTIONS[section].__name__}")
-    if len(v.axles) != N_AXLES:
-        raise ParameterError("axle", len(v.axles), f"the 17-DOF model needs exactly {N_AXLES} axles")
-    if len(v.components) != N_COMPONENTS:
-        raise ParameterError("component", len(v.components),
-                             f"the 17-DOF model needs exactly {N_COMPONENTS} components")
+    for i, a in enumerate(v.axles):
+        if not isinstance(a, Axle):
+            raise ParameterError(f"axle[{i}]", a, "must be an Axle")
+        if a.unit not in UNITS:
+            raise ParameterError(f"{a.name}.unit", a.unit, "must be 'tractor' or 'trailer'")
+    for unit in UNITS:
+        n = sum(a.unit == unit for a in v.axles)
+        if not 1 <= n <= MAX_AXLES_PER_UNIT:
+            raise ParameterError(f"number of {unit} axles", n,
+                                 f"a {unit} takes 1 to {MAX_AXLES_PER_UNIT} axles (axle.unit = {unit!r})")
+    if len(v.components) > MAX_COMPONENTS:
+        raise ParameterError("number of components", len(v.components), f"a vehicle takes 0 to {MAX_COMPONENTS}")
+    for i, c in enumerate(v.components):
+        if not isinstance(c, Component):
+            raise ParameterError(f"component[{i}]", c, "must be a Component")
     names = [item.name for item in v.axles + v.components]
     for i, name in enumerate(names):
         if name in names[:i] or name in _SECTIONS:
@@ -520,7 +584,7 @@ def _validate(v: Vehicle) -> None:
             elif kind == _FLAG:
                 if not isinstance(getattr(obj, f.name), bool):
                     raise ParameterError(f"{prefix}.{f.name}", getattr(obj, f.name), "must be true or false")
-            elif kind != "name":
+            elif kind not in ("name", "unit"):
                 _check_value(f"{prefix}.{f.name}", getattr(obj, f.name), kind)
     for section in _SECTIONS:
         walk(getattr(v, section), section)
@@ -529,17 +593,24 @@ def _validate(v: Vehicle) -> None:
 
     tf, tr = v.tractor_frame, v.trailer_frame
     xs = [a.x for a in v.axles]
-    for i in range(1, N_AXLES):
-        if xs[i] <= xs[i - 1]:
-            raise ParameterError(f"{v.axles[i].name}.x", xs[i],
+    for i in range(1, len(v.axles)):
+        prev, a = v.axles[i - 1], v.axles[i]
+        if prev.unit == "trailer" and a.unit == "tractor":
+            raise ParameterError(f"{a.name}.unit", a.unit, f"tractor axles come before the trailer's: "
+                                 f"{a.name} follows trailer axle {prev.name} in the [[axle]] list")
+        if xs[i] == xs[i - 1]:
+            raise ParameterError(f"{a.name}.x", xs[i], f"two axles at the same x ({prev.name}.x is "
+                                 f"{xs[i - 1]:g} m too): each axle needs its own position")
+        if xs[i] < xs[i - 1]:
+            raise ParameterError(f"{a.name}.x", xs[i],
                                  f"axles must be in order front to rear: must be > {xs[i - 1]:g} m "
-                                 f"({v.axles[i - 1].name}.x)")
+                                 f"({prev.name}.x)")
     for a in v.tractor_axles:
         _check_on(f"{a.name}.x", a.x, tf.x_front, tf.x_rear, "tractor frame")
     for a in v.trailer_axles:
         _check_on(f"{a.name}.x", a.x, tr.x_front, tr.x_rear, "trailer frame")
     for c in v.components:
-        _check_on(f"{c.name}.x", c.x, tr.x_front, tr.x_rear, "trailer frame")
+        _check_on(f"{c.name}.x", c.x, tr.x_front, tr.x_rear, "trailer deck (trailer frame)")
     for m in ("front_mount", "rear_mount"):
         _check_on(f"cab.{m}.x", getattr(v.cab, m).x, tf.x_front, tf.x_rear, "tractor frame")
     if v.cab.rear_mount.x <= v.cab.front_mount.x:
@@ -552,5 +623,10 @@ def _validate(v: Vehicle) -> None:
     _check_on("engine.x", v.engine.x, tf.x_front, tf.x_rear, "tractor frame")
     _check_on("fifth_wheel.x", v.fifth_wheel.x, tf.x_front, tf.x_rear, "tractor frame")
     _check_on("fifth_wheel.x", v.fifth_wheel.x, tr.x_front, tr.x_rear, "trailer frame")
+    last = v.tractor_axles[-1]
+    if v.fifth_wheel.x > last.x:
+        raise ParameterError("fifth_wheel.x", v.fifth_wheel.x,
+                             f"must not lie behind the last tractor axle ({last.name}.x = {last.x:g} m): "
+                             "the kingpin load would lift the steer axle")
     _check_on("tractor_frame.x_cg", tf.x_cg, tf.x_front, tf.x_rear, "tractor frame")
     _check_on("trailer_frame.x_cg", tr.x_cg, tr.x_front, tr.x_rear, "trailer frame")

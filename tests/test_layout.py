@@ -1,0 +1,210 @@
+"""The vehicle layout as data: the paper's layout unchanged, other layouts, bad layouts.
+
+Reference values: ``tests/data/reference_model.npz`` holds the matrices, modes, a_w and default
+design metrics of the embedded laden and unladen vehicles, written by
+``tests/data/record_reference_model.py`` at the revision stored in it, before the layout
+became data. The generic assembly must reproduce them to 1e-12 relative: the same floating-
+point operations in the same order give them bit for bit; 1e-12 leaves room only for a
+summation order that differs in the last bits.
+"""
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from truckride.cli import main
+from truckride.errors import ParameterError
+from truckride.model import DOFS, RideModel, dof_names
+from truckride.response import ride
+from truckride.vehicle import Vehicle
+
+DATA = np.load(Path(__file__).resolve().parent / "data" / "reference_model.npz")
+VEHICLES = {"laden": Vehicle.reference, "unladen": Vehicle.unladen}
+
+
+@pytest.mark.parametrize("name", list(VEHICLES))
+def test_paper_layout_matrices_and_modes_unchanged(name):
+    model = RideModel(VEHICLES[name]())
+    assert model.dofs == DOFS and list(model.dofs) == list(DATA[f"{name}.dofs"])
+    assert model.table.names == list(DATA[f"{name}.elements"])
+    for key in ("M", "K", "C", "A", "B", "D"):
+        ref = DATA[f"{name}.{key}"]
+        now = model.table.D if key == "D" else getattr(model, key)
+        assert now.shape == ref.shape, key
+        np.testing.assert_allclose(now, ref, rtol=1e-12, atol=1e-12 * np.abs(ref).max(), err_msg=key)
+    modes = model.modes()
+    np.testing.assert_allclose(modes["frequency_hz"], DATA[f"{name}.frequency_hz"], rtol=1e-12)
+    np.testing.assert_allclose(modes["damping_ratio"], DATA[f"{name}.damping_ratio"], rtol=1e-12)
+
+
+@pytest.mark.parametrize("name", list(VEHICLES))
+def test_paper_layout_weighted_rms_unchanged(name):
+    model = RideModel(VEHICLES[name]())
+    for road, speed in (("smooth-highway", 60.0), ("iso8608-C", 90.0)):
+        r = ride(model, road, speed)
+        assert r.locations() == list(DATA[f"{name}.aw_locations"])
+        np.testing.assert_allclose([r.weighted_rms(loc) for loc in r.locations()],
+                                   DATA[f"{name}.aw@{road}@{speed:g}"], rtol=1e-12)
+
+
+def test_default_design_metrics_unchanged():
+    """Every metric column of the default problem keeps its name, and its value at the baseline."""
+    from truckride.design import DesignProblem
+    p = DesignProblem()
+    metrics = p.evaluate(p.baseline())
+    assert list(metrics) == list(DATA["design.names"])
+    names = list(DATA["design.numeric_names"])
+    now = np.array([float(metrics[n]) for n in names])
+    ref = DATA["design.numeric_values"]
+    # Margins and RMS values: 1e-12 relative, or 1e-12 absolute for those at zero.
+    np.testing.assert_allclose(now, ref, rtol=1e-12, atol=1e-12)
+
+
+# --------------------------------------------------------------------------- other layouts
+def _axle(name, x, unit=None, mass=800.0):
+    out = {"name": name, "x": x, "mass": mass, "suspension_stiffness": 6e5, "suspension_damping": 1.5e4,
+           "tire_stiffness": 3.5e6, "tire_damping": 2e3, "suspension_bump_travel": 0.075,
+           "suspension_rebound_travel": 0.075}
+    return out | ({"unit": unit} if unit else {})
+
+
+def with_axles(tractor, trailer, components=None, **frames):
+    """The reference's dict with other axles (lists of x) and components (list of (mass, x))."""
+    data = Vehicle.reference().to_dict()
+    data["axle"] = ([_axle(f"t{i + 1}", x, "tractor") for i, x in enumerate(tractor)]
+                    + [_axle(f"s{i + 1}", x, "trailer") for i, x in enumerate(trailer)])
+    if components is not None:
+        base = data["component"][0]
+        data["component"] = [base | {"name": f"c{j + 1}", "mass": m, "x": x} for j, (m, x) in enumerate(components)]
+    for section, changes in frames.items():
+        data[section] = data[section] | changes
+    return data
+
+
+@pytest.mark.parametrize("tractor, trailer, n_comp", [
+    ((0.0, 4.2), (14.0, 15.3, 16.6), 2),         # 4x2 + tri-axle
+    ((0.0, 3.6, 4.9), (14.0, 15.3, 16.6), 0),    # 6x4 + tri-axle, no components
+    ((0.0, 4.2), (16.0,), 1),                    # a single-axle trailer
+    ((0.0, 1.4, 3.6, 4.9), (12.0, 13.3, 14.6, 15.9), 6),   # the largest
+])
+def test_dofs_follow_the_layout(tractor, trailer, n_comp):
+    comps = [(500.0, 4.0 + 2.0 * j) for j in range(n_comp)]
+    v = Vehicle.from_dict(with_axles(tractor, trailer, comps))
+    n_axle = len(tractor) + len(trailer)
+    model = RideModel(v)
+    assert len(model.dofs) == 10 + n_axle + n_comp
+    assert model.dofs[:10] == DOFS[:10]
+    assert model.dofs[10:] == tuple(f"z_{i + 1}" for i in range(n_axle)) + tuple(f"z_c{j + 1}" for j in range(n_comp))
+    assert model.inputs == tuple(f"z_R{i + 1}" for i in range(n_axle))
+    assert model.K.shape == (model.n_dof, model.n_dof) and model.B.shape == (model.n_dof, n_axle)
+    # Every tyre rests on its own road input, and the axles hang from the frame of their unit.
+    assert [a.unit for a in v.axles] == ["tractor"] * len(tractor) + ["trailer"] * len(trailer)
+    s = model.statics()
+    np.testing.assert_allclose(s.axle_loads["load_N"].sum(), v.total_mass * 9.80665, rtol=1e-9)
+
+
+def test_bending_modes_switch_off():
+    data = Vehicle.reference().to_dict()
+    data["tractor_frame"]["bending_mode"] = False
+    v = Vehicle.from_dict(data)
+    assert "q_T" not in dof_names(v) and "q_Tlr" in dof_names(v) and len(dof_names(v)) == 16
+    assert "tractor_frame.beaming" not in RideModel(v).table.names
+    # The setting is a dotted name too, and reads back from the file it writes.
+    both = v.replace({"trailer_frame.bending_mode": False})
+    assert len(RideModel(both).dofs) == 15
+    assert Vehicle.from_toml_string(both.to_toml_string()) == both
+    assert "bending_mode" not in Vehicle.reference().to_toml_string()
+
+
+def test_rigid_trailer_shares_load_like_a_beam_on_supports():
+    """With the trailer's bending off and no levelling, a rigid trailer on kingpin and one axle is
+    statically determinate: the axle carries the trailer weight's moment about the kingpin."""
+    v = Vehicle.from_dict(with_axles((0.0, 4.2), (15.0,), []))
+    v = v.replace({"trailer_frame.bending_mode": False, **{n: False for n in v.flag_names()}})
+    s = RideModel(v).statics()
+    tr, fw = v.trailer_frame, v.fifth_wheel
+    # Trailer, its axle's suspension force: lever rule about the kingpin, W (x_cg - x_fw) / (x_a - x_fw).
+    expected = tr.mass * 9.80665 * (tr.x_cg - fw.x) / (15.0 - fw.x)
+    np.testing.assert_allclose(s.elements.loc["s1.suspension", "force_N"], expected, rtol=1e-6)
+
+
+# --------------------------------------------------------------------------- bad layouts
+def _bad(data):
+    with pytest.raises(ParameterError) as info:
+        Vehicle.from_dict(data)
+    assert "\n" not in str(info.value)
+    return str(info.value)
+
+
+def test_bad_layouts_name_the_field_and_what_is_allowed():
+    ref = Vehicle.reference().to_dict()
+    assert "number of trailer axles = 0: a trailer takes 1 to 4 axles" in _bad(with_axles((0.0, 3.6), (), []) | {
+        "axle": with_axles((0.0, 3.6, 4.9), ())["axle"]})
+    assert "number of trailer axles = 0: a trailer takes 1 to 4 axles" in _bad(ref | {"axle": ref["axle"][:3]})
+    msg = _bad(with_axles((0.0, 4.2, 6.0), (15.3, 16.6)))
+    assert msg.startswith("t3.x = 6.0: must lie on the tractor frame, between -1 and 5.5 m"), msg
+    msg = _bad(with_axles((0.0, 4.2), (15.3, 18.0)))
+    assert msg.startswith("s2.x = 18.0: must lie on the trailer frame, between 3 and 17.6 m"), msg
+    msg = _bad(with_axles((0.0, 4.2, 4.2), (15.3, 16.6)))
+    assert msg.startswith("t3.x = 4.2: two axles at the same x"), msg
+    msg = _bad(with_axles((0.0, 4.2), (15.3, 16.6), [(500.0, 18.5)]))
+    assert msg.startswith("c1.x = 18.5: must lie on the trailer deck"), msg
+    msg = _bad(with_axles((0.0, 3.6), (15.3, 16.6), fifth_wheel={"x": 4.2}))
+    assert msg.startswith("fifth_wheel.x = 4.2: must not lie behind the last tractor axle (t2.x = 3.6 m)"), msg
+    msg = _bad(with_axles((0.0, 1.0, 2.0, 3.0, 4.2), (15.3, 16.6)))
+    assert msg.startswith("number of tractor axles = 5: a tractor takes 1 to 4 axles"), msg
+    msg = _bad(with_axles((0.0, 4.2), (15.3, 16.6), [(100.0, 4.0 + j) for j in range(7)]))
+    assert msg.startswith("number of [[component]] tables = 7: a vehicle takes 0 to 6"), msg
+    msg = _bad(with_axles((0.0, 4.2), (15.3, 16.6)) | {"axle": [_axle("a", 0.0, "lorry")] * 2})
+    assert "a" in msg and "'tractor' or 'trailer'" in msg
+
+
+@pytest.mark.parametrize("change, fragment", [
+    ({"axle": "trailer-only"}, "number of tractor axles = 0"),
+    ({"drive-2.x": 3.6}, "drive-2.x = 3.6: two axles at the same x"),
+    ({"trailer-2.x": 18.0}, "trailer-2.x = 18.0: must lie on the trailer frame"),
+    ({"component-1.x": 2.0}, "component-1.x = 2.0: must lie on the trailer deck"),
+    ({"fifth_wheel.x": 5.0}, "fifth_wheel.x = 5.0: must not lie behind the last tractor axle"),
+    ({"axle": "five-tractor"}, "number of tractor axles = 5: a tractor takes 1 to 4 axles"),
+])
+def test_cli_exits_2_on_a_bad_layout(tmp_path, capsys, change, fragment):
+    data = Vehicle.reference().to_dict()
+    if change.get("axle") == "trailer-only":
+        data["axle"] = [a | {"unit": "trailer", "x": 5.0 + i} for i, a in enumerate(data["axle"])]
+    elif change.get("axle") == "five-tractor":
+        data["axle"] = [_axle(f"t{i}", 0.9 * i, "tractor") for i in range(5)] + data["axle"][3:]
+    else:
+        for name, value in change.items():
+            head, key = name.split(".")
+            target = data[head] if head in data else next(a for a in data["axle"] + data["component"]
+                                                          if a["name"] == head)
+            target[key] = value
+    text = _toml(data)
+    path = tmp_path / "bad.toml"
+    path.write_text(text)
+    code = main(["modes", "--vehicle", str(path)])
+    err = capsys.readouterr().err
+    assert code == 2, err
+    assert err.startswith("truckride: error:") and err.count("\n") == 1 and fragment in err, err
+
+
+def _toml(data: dict) -> str:
+    """TOML text of a vehicle dict that need not be a valid vehicle."""
+    def value(v):
+        if isinstance(v, bool):
+            return "true" if v else "false"
+        if isinstance(v, str):
+            return f'"{v}"'
+        if isinstance(v, dict):
+            return "{ " + ", ".join(f"{k} = {value(x)}" for k, x in v.items()) + " }"
+        return repr(v)
+    lines = []
+    for key, table in data.items():
+        if isinstance(table, list):
+            for item in table:
+                lines.append(f"[[{key}]]")
+                lines += [f"{k} = {value(x)}" for k, x in item.items() if x is not None]
+        else:
+            lines.append(f"[{key}]")
+            lines += [f"{k} = {value(x)}" for k, x in table.items()]
+    return "\n".join(lines) + "\n"

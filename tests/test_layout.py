@@ -208,3 +208,62 @@ def _toml(data: dict) -> str:
             lines.append(f"[{key}]")
             lines += [f"{k} = {value(x)}" for k, x in table.items()]
     return "\n".join(lines) + "\n"
+
+
+# --------------------------------------------------------------------------- embedded vehicles
+from truckride.model import GRAVITY, body_x  # noqa: E402
+from truckride.vehicle import EMBEDDED, UNLADEN_VARIANT, vehicle_names  # noqa: E402
+
+
+@pytest.mark.parametrize("name", vehicle_names())
+def test_invariants_on_every_embedded_layout(name):
+    """K h = B 1, C h = A 1 (uniform heave with the road), a rigid pitch with the road deflects
+    nothing, tyre loads sum to the weight and balance its moment (tests/test_model.py checks the
+    same on the paper's layout). Tolerances: round-off relative to the largest matrix entry."""
+    model = RideModel(Vehicle.embedded(name))
+    h = np.array([1.0 if d in model.heave_dofs else 0.0 for d in model.dofs])
+    one = np.ones(len(model.inputs))
+    np.testing.assert_allclose(model.K @ h, model.B @ one, rtol=0, atol=1e-12 * np.abs(model.K).max())
+    np.testing.assert_allclose(model.C @ h, model.A @ one, rtol=0, atol=1e-12 * np.abs(model.C).max())
+    alpha = 0.01
+    xcg = dict(zip(model.heave_dofs, body_x(model.vehicle)))
+    X = np.array([-xcg[d] * alpha if d in xcg else alpha if d.startswith("theta") else 0.0 for d in model.dofs])
+    u = -model.axle_x * alpha
+    np.testing.assert_allclose(model.table.D @ X - model.table.R @ u, 0.0, atol=1e-14)
+    s = model.statics()
+    weight = model.vehicle.total_mass * GRAVITY
+    assert abs(s.axle_loads["load_N"].sum() - weight) / weight < 1e-9
+    masses = np.array([model.M[model.dofs.index(d), model.dofs.index(d)] for d in model.heave_dofs])
+    moment = (masses * GRAVITY * body_x(model.vehicle)).sum()
+    assert abs((s.axle_loads["load_N"] * s.axle_loads["x"]).sum() - moment) / abs(moment) < 1e-9
+    assert np.linalg.eigvalsh(model.K).min() > 0
+
+
+def test_embedded_vehicles_documented_and_paired():
+    for name, (file, what) in EMBEDDED.items():
+        v = Vehicle.embedded(name)
+        text = (Path(__file__).resolve().parents[1] / "src" / "truckride" / "data" / file).read_text()
+        assert text.startswith("#") and what
+        if name.startswith("eu-"):
+            assert "96/53/EC" in text          # dimensions and limits cite the Directive
+    for laden, unladen in UNLADEN_VARIANT.items():
+        a, b = Vehicle.embedded(laden), Vehicle.embedded(unladen)
+        assert [x.name for x in a.axles] == [x.name for x in b.axles] and b.total_mass < a.total_mass
+        # The unladen file states the laden design heights, so statics take the laden as reference.
+        RideModel(b).statics(reference=RideModel(a))
+    assert Vehicle.embedded("reference") == Vehicle.reference()
+    assert Vehicle.embedded("unladen") == Vehicle.unladen()
+    assert [a.name for a in Vehicle.embedded("eu-4x2-tri").axles] == ["steer", "drive-1", "trailer-1",
+                                                                      "trailer-2", "trailer-3"]
+    assert [a.driven for a in Vehicle.embedded("eu-6x2-tri").axles] == [False, True, False, False, False, False]
+
+
+def test_vehicle_names_on_the_command_line(capsys):
+    assert main(["vehicles"]) == 0
+    out = capsys.readouterr().out
+    assert all(name in out for name in vehicle_names())
+    assert main(["modes", "--vehicle", "eu-6x2-tri", "--json"]) == 0
+    assert "z_6" in capsys.readouterr().out
+    assert main(["modes", "--vehicle", "eu-4x2"]) == 2
+    err = capsys.readouterr().err
+    assert "did you mean 'eu-4x2-tri'" in err and err.count("\n") == 1

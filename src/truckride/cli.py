@@ -53,12 +53,12 @@ def _print_json(obj) -> None:
 def _vehicle(args):
     from truckride.plausible import warn_vehicle
     from truckride.vehicle import Vehicle
-    if args.vehicle in (None, "reference"):
+    from truckride.vehicle import EMBEDDED
+    if args.vehicle is None:
         return Vehicle.reference()
-    if args.vehicle == "unladen":
-        return Vehicle.unladen()
-    vehicle = Vehicle.from_toml(args.vehicle)
-    warn_vehicle(vehicle, args.vehicle)
+    vehicle = Vehicle.load(args.vehicle)
+    if args.vehicle not in EMBEDDED:
+        warn_vehicle(vehicle, args.vehicle)
     return vehicle
 
 
@@ -77,13 +77,13 @@ def _load_cases(args) -> dict:
         for spec in args.load_case:
             name, sep, path = spec.partition("=")
             if not sep or not name or not path:
-                raise ParameterError("--load-case", spec, "must be NAME=FILE (or NAME=reference / NAME=unladen)")
-            out[name] = (Vehicle.reference() if path == "reference" else Vehicle.unladen() if path == "unladen"
-                         else Vehicle.from_toml(path))
+                raise ParameterError("--load-case", spec, "must be NAME=FILE or NAME=VEHICLE (an embedded "
+                                     "vehicle: truckride vehicles lists them)")
+            out[name] = Vehicle.load(path)
         return out
     if args.vehicle is not None:
-        return {Path(args.vehicle).stem if args.vehicle not in ("reference", "unladen") else args.vehicle:
-                _vehicle(args)}
+        from truckride.vehicle import EMBEDDED
+        return {Path(args.vehicle).stem if args.vehicle not in EMBEDDED else args.vehicle: _vehicle(args)}
     return {"laden": Vehicle.reference(), "unladen": Vehicle.unladen()}
 
 
@@ -125,6 +125,23 @@ def cmd_statics(args) -> int:
         el = s.elements[s.elements["kind"] != "beaming"]
         _print_table(el[["kind", "levelled", "force_N", "offset_m", "bump_travel_m", "rebound_travel_m"]])
         print()
+    return 0
+
+
+def cmd_vehicles(args) -> int:
+    import pandas as pd
+    from truckride.model import RideModel
+    from truckride.vehicle import EMBEDDED, Vehicle
+    rows = []
+    for name, (file, what) in EMBEDDED.items():
+        v = Vehicle.embedded(name)
+        rows.append({"name": name, "layout": v.layout, "dofs": len(RideModel(v).dofs),
+                     "mass_kg": v.total_mass, "description": what, "file": file})
+    if args.json:
+        _print_json(rows)
+        return 0
+    print("Embedded vehicles (--vehicle NAME, or a load case's vehicle in a study file)")
+    _print_table(pd.DataFrame(rows).set_index("name"), "{:.0f}")
     return 0
 
 
@@ -337,8 +354,9 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
     def vehicle_opt(p):
-        p.add_argument("--vehicle", metavar="FILE",
-                       help="vehicle TOML file, or 'reference' (default) or 'unladen'")
+        p.add_argument("--vehicle", metavar="NAME|FILE",
+                       help="an embedded vehicle ('reference', the default; 'truckride vehicles' lists them) "
+                            "or a vehicle TOML file")
         p.add_argument("--json", action="store_true", help="print JSON instead of tables")
 
     p = sub.add_parser("statics", help="static axle loads, margins, ride heights, pitch and travel per load case")
@@ -348,6 +366,10 @@ def build_parser() -> argparse.ArgumentParser:
                         "file states); default: the embedded laden reference and its unladen variant")
     p.add_argument("--limits", default="us-federal", help="axle-load limit set: us-federal (default) or eu-96-53")
     p.set_defaults(func=cmd_statics)
+
+    p = sub.add_parser("vehicles", help="the embedded vehicles: name, layout, DOFs, mass")
+    p.add_argument("--json", action="store_true", help="print JSON instead of a table")
+    p.set_defaults(func=cmd_vehicles)
 
     p = sub.add_parser("parameters", help="every dotted parameter name with its value and unit")
     vehicle_opt(p)

@@ -389,8 +389,8 @@ class DesignProblem:
     def from_config(cls, config: dict, base_dir: str | None = None) -> DesignProblem:
         """Build a problem from a study configuration (the parsed study TOML).
 
-        Keys (all optional): ``load_cases`` (name -> "reference", "unladen" or a TOML path
-        relative to ``base_dir``), ``variables`` (list of Variable fields; or ``design`` with
+        Keys (all optional): ``load_cases`` (name -> an embedded vehicle's name,
+        ``truckride.vehicle.EMBEDDED``, or a TOML path relative to ``base_dir``), ``variables`` (list of Variable fields; or ``design`` with
         ``names``, ``factors``, ``levels``), ``scenarios`` (list of Scenario fields),
         ``objective`` (Objective fields) and ``constraints`` (Constraints fields).
         """
@@ -403,13 +403,7 @@ class DesignProblem:
         if "load_cases" in config:
             load_cases = {}
             for name, spec in config["load_cases"].items():
-                if spec == "reference":
-                    load_cases[name] = Vehicle.reference()
-                elif spec == "unladen":
-                    load_cases[name] = Vehicle.unladen()
-                else:
-                    path = Path(spec) if base_dir is None or Path(spec).is_absolute() else Path(base_dir) / spec
-                    load_cases[name] = Vehicle.from_toml(path)
+                load_cases[name] = Vehicle.load(spec, base_dir)
         base = next(iter(load_cases.values())) if load_cases else Vehicle.reference()
         variables = None
         if "variables" in config:

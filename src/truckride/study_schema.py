@@ -657,7 +657,8 @@ def _register_builtin() -> None:
         kind="map", template=[{"laden": "reference", "unladen": "unladen"}],
         keys=(Key("*", "string", {"laden": "reference", "unladen": "unladen"},
                   "a load-case name and its vehicle",
-                  allowed="\"reference\", \"unladen\" or a vehicle TOML file relative to the study file"),)))
+                  allowed="an embedded vehicle (\"reference\", \"unladen\", \"eu-4x2-tri\", ...: `truckride "
+                          "vehicles` lists them) or a vehicle TOML file relative to the study file"),)))
     register_section(Section(
         "design", "The design variables given by name, with bounds as factors of the baseline values. "
         "Use either [design] or [[variables]].", keys=_design_keys, alternative_to="variables"))

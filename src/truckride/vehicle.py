@@ -151,6 +151,9 @@ class Axle:
         "kind": "unit", "doc": "the frame the axle hangs from, 'tractor' or 'trailer'; if omitted, "
                                "'tractor' for an axle on the tractor frame (x up to its rear end), "
                                "else 'trailer'"})
+    driven: bool | None = field(default=None, metadata={
+        "kind": "driven", "doc": "a driving axle (the legal limits differ: Directive 96/53/EC Annex I "
+                                 "3.1 and 3.4); if omitted, every tractor axle but the first"})
 
 
 @dataclass(frozen=True)
@@ -185,6 +188,25 @@ class Geometry:
     cab_floor_front: float = _f("m", _POSITIVE, "cab floor at cab.front_mount.x")
     cab_floor_rear: float = _f("m", _POSITIVE, "cab floor at cab.rear_mount.x")
     seat_h_point: float = _f("m", _POSITIVE, "driver H-point (ISO 6549) on the suspended seat")
+
+
+#: The embedded vehicles: name -> (package data file, what it is). ``Vehicle.load`` takes a name
+#: or a file; each file's header documents and cites its values.
+EMBEDDED: dict[str, tuple[str, str]] = {
+    "reference": ("reference_vehicle.toml", "laden 6x4 tractor, tandem semi-trailer, US 80,000 lb class (the paper's layout)"),
+    "unladen": ("unladen_vehicle.toml", "the reference without payload"),
+    "eu-4x2-tri": ("eu_4x2_tri_vehicle.toml", "laden EU 4x2 tractor, tri-axle semi-trailer, 40 t class"),
+    "eu-4x2-tri-unladen": ("eu_4x2_tri_unladen.toml", "eu-4x2-tri without payload"),
+    "eu-6x2-tri": ("eu_6x2_tri_vehicle.toml", "laden EU 6x2 tractor (tag axle), tri-axle semi-trailer"),
+    "eu-6x2-tri-unladen": ("eu_6x2_tri_unladen.toml", "eu-6x2-tri without payload"),
+}
+#: The unladen variant of each laden embedded vehicle.
+UNLADEN_VARIANT = {"reference": "unladen", "eu-4x2-tri": "eu-4x2-tri-unladen", "eu-6x2-tri": "eu-6x2-tri-unladen"}
+
+
+def vehicle_names() -> list[str]:
+    """Names of the embedded vehicles (``truckride vehicles`` lists them)."""
+    return list(EMBEDDED)
 
 
 #: Top-level sections of the vehicle in TOML order, with their dataclass.
@@ -232,6 +254,8 @@ class Vehicle:
         if isinstance(tf, Frame):          # an axle without a unit: the tractor's if on its frame
             axles = tuple(a if not isinstance(a, Axle) or a.unit is not None else dataclasses.replace(
                 a, unit="tractor" if _num(a.x) <= tf.x_rear else "trailer") for a in axles)
+        axles = tuple(a if not isinstance(a, Axle) or a.driven is not None
+                      else dataclasses.replace(a, driven=_default_driven(axles, i)) for i, a in enumerate(axles))
         object.__setattr__(self, "axles", axles)
         object.__setattr__(self, "components", tuple(self.components))
         _validate(self)
@@ -248,6 +272,27 @@ class Vehicle:
         """The reference vehicle without payload (``data/unladen_vehicle.toml`` documents it)."""
         text = resources.files("truckride").joinpath("data/unladen_vehicle.toml").read_text()
         return cls.from_toml_string(text, source="unladen_vehicle.toml")
+
+    @classmethod
+    def embedded(cls, name: str) -> Vehicle:
+        """An embedded vehicle by name (:data:`EMBEDDED`)."""
+        if name not in EMBEDDED:
+            raise unknown_name_error("vehicle", name, EMBEDDED)
+        text = resources.files("truckride").joinpath(f"data/{EMBEDDED[name][0]}").read_text()
+        return cls.from_toml_string(text, source=EMBEDDED[name][0])
+
+    @classmethod
+    def load(cls, spec: str | Path, base_dir: str | Path | None = None) -> Vehicle:
+        """An embedded vehicle by name, or a vehicle TOML file (relative to ``base_dir``)."""
+        if isinstance(spec, str) and spec in EMBEDDED:
+            return cls.embedded(spec)
+        path = Path(spec)
+        if base_dir is not None and not path.is_absolute():
+            path = Path(base_dir) / path
+        if not path.exists() and isinstance(spec, str) and path.suffix == "" and "/" not in spec:
+            raise ParameterError("vehicle", spec, f"is neither an embedded vehicle ({', '.join(EMBEDDED)}) "
+                                 f"nor a file{closest(spec, EMBEDDED)}")
+        return cls.from_toml(path)
 
     @classmethod
     def from_toml(cls, path: str | Path) -> Vehicle:
@@ -312,7 +357,11 @@ class Vehicle:
         for table, items in (("axle", self.axles), ("component", self.components)):
             for item in items:
                 lines.append(f"[[{table}]]")
-                lines += _toml_body(item, self._default_unit(item) if table == "axle" else None)
+                if table == "axle":
+                    i = self.axles.index(item)
+                    lines += _toml_body(item, self._default_unit(item), _default_driven(self.axles, i))
+                else:
+                    lines += _toml_body(item)
                 lines.append("")
         return "\n".join(lines)
 
@@ -381,7 +430,7 @@ class Vehicle:
                 kind = f.metadata.get("kind")
                 if kind == "table":
                     yield from walk(getattr(obj, f.name), f"{prefix}.{f.name}")
-                elif kind not in ("name", "unit", _FLAG):
+                elif kind not in ("name", "unit", "driven", _FLAG):
                     yield f"{prefix}.{f.name}", f.metadata["unit"]
         out = {}
         for name in _SECTIONS:
@@ -442,6 +491,12 @@ def _build(kind: type, table: Any, prefix: str):
                 raise ParameterError(name, value, "must be 'tractor' or 'trailer'")
             kwargs[f.name] = value
             continue
+        if kind_ == "driven":
+            value = table.get(f.name)
+            if value is not None and not isinstance(value, bool):
+                raise ParameterError(name, value, "must be true or false")
+            kwargs[f.name] = value
+            continue
         if kind_ == _FLAG:
             value = table.get(f.name, f.default)
             if not isinstance(value, bool):
@@ -479,7 +534,7 @@ def _iter_params(v: Vehicle):
             value = getattr(obj, f.name)
             if kind == "table":
                 yield from walk(value, f"{prefix}.{f.name}")
-            elif kind not in ("name", "unit", _FLAG):
+            elif kind not in ("name", "unit", "driven", _FLAG):
                 yield f"{prefix}.{f.name}", value
     for name in _SECTIONS:
         yield from walk(getattr(v, name), name)
@@ -499,13 +554,15 @@ def _locate(data: dict, name: str) -> tuple[dict, str]:
     return target, key
 
 
-def _toml_body(obj, default_unit: str | None = None) -> list[str]:
+def _toml_body(obj, default_unit: str | None = None, default_driven: bool | None = None) -> list[str]:
     """TOML lines of one table; settings at their default (an axle's inferred unit, a bending
     mode switched on) are left out, so a file that does not state them reads back the same."""
     lines = []
     for f in fields(obj):
         value = getattr(obj, f.name)
         if f.metadata.get("kind") == "unit" and value in (None, default_unit):
+            continue
+        if f.metadata.get("kind") == "driven" and (value is None or value == default_driven):
             continue
         if f.name == "bending_mode" and value is True:
             continue
@@ -538,6 +595,12 @@ def _check_value(name: str, value: float, kind: str) -> None:
         raise ParameterError(name, value, "must be in [0, 1) (an underdamped mode)")
 
 
+def _default_driven(axles, i: int) -> bool:
+    """Every tractor axle but the first (the steer axle) drives, unless the file says otherwise."""
+    a = axles[i]
+    return a.unit == "tractor" and any(b.unit == "tractor" for b in axles[:i] if isinstance(b, Axle))
+
+
 def _num(value) -> float:
     """A value for the unit inference, before validation has checked it is a number."""
     return value if isinstance(value, (int, float)) and not isinstance(value, bool) else math.inf
@@ -563,6 +626,9 @@ def _validate(v: Vehicle) -> None:
         if not 1 <= n <= MAX_AXLES_PER_UNIT:
             raise ParameterError(f"number of {unit} axles", n,
                                  f"a {unit} takes 1 to {MAX_AXLES_PER_UNIT} axles (axle.unit = {unit!r})")
+    for a in v.axles:
+        if a.driven and a.unit == "trailer":
+            raise ParameterError(f"{a.name}.driven", a.driven, "a semi-trailer axle does not drive: must be false")
     if len(v.components) > MAX_COMPONENTS:
         raise ParameterError("number of components", len(v.components), f"a vehicle takes 0 to {MAX_COMPONENTS}")
     for i, c in enumerate(v.components):
@@ -584,7 +650,7 @@ def _validate(v: Vehicle) -> None:
             elif kind == _FLAG:
                 if not isinstance(getattr(obj, f.name), bool):
                     raise ParameterError(f"{prefix}.{f.name}", getattr(obj, f.name), "must be true or false")
-            elif kind not in ("name", "unit"):
+            elif kind not in ("name", "unit", "driven"):
                 _check_value(f"{prefix}.{f.name}", getattr(obj, f.name), kind)
     for section in _SECTIONS:
         walk(getattr(v, section), section)

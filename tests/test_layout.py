@@ -71,6 +71,7 @@ def _axle(name, x, unit=None, mass=800.0):
 def with_axles(tractor, trailer, components=None, **frames):
     """The reference's dict with other axles (lists of x) and components (list of (mass, x))."""
     data = Vehicle.reference().to_dict()
+    data.pop("nonlinear", None)             # its laws name the reference's axles
     data["axle"] = ([_axle(f"t{i + 1}", x, "tractor") for i, x in enumerate(tractor)]
                     + [_axle(f"s{i + 1}", x, "trailer") for i, x in enumerate(trailer)])
     if components is not None:
@@ -267,3 +268,23 @@ def test_vehicle_names_on_the_command_line(capsys):
     assert main(["modes", "--vehicle", "eu-4x2"]) == 2
     err = capsys.readouterr().err
     assert "did you mean 'eu-4x2-tri'" in err and err.count("\n") == 1
+
+
+@pytest.mark.parametrize("name", ["eu-4x2-tri", "eu-6x2-tri"])
+def test_nonlinear_simulation_on_other_layouts(name):
+    """The time-domain nonlinear model follows the layout: rest stays at rest, every axle has its
+    tyre load, and inactive laws reproduce the linear model through the same integrator."""
+    from truckride import nonlinear as nl
+    from truckride import profiles as pr
+    v = Vehicle.embedded(name)
+    flat = pr.EventRoad([pr.Event("half_sine", 50.0, 1e-9, 1.0)], 60.0)
+    r = nl.simulate_nonlinear(v, flat, 30.0)
+    assert r.signals.filter(like="acceleration:").abs().to_numpy().max() < 1e-5
+    assert [c.split(":")[1] for c in r.signals.filter(like="tyre_load:").columns] == [a.name for a in v.axles]
+    bump = pr.EventRoad([pr.Event("half_sine", 5.0, 0.05, 3.7)], 60.0)
+    laws = {"seat": {"bump_clearance": 5.0, "rebound_clearance": 5.0,
+                     "bump_stop": {"kind": "progressive", "stiffness": 1e5}}}
+    a = nl.simulate_nonlinear(v, bump, 30.0, laws=laws, tyre_lift_off=False, fs=800.0)
+    b = nl.simulate_nonlinear(v, bump, 30.0, linear=True, fs=800.0)
+    np.testing.assert_allclose(a.signals["acceleration:seat"], b.signals["acceleration:seat"], rtol=0, atol=1e-9)
+    assert np.abs(b.signals["acceleration:seat"]).max() > 0.01     # the bump does move the seat

@@ -41,6 +41,10 @@ All paths relative to the results folder; every file is optional.
     ``dominant_dof``, ``energy_share``.
 ``provenance.json``
     ``truckride.provenance.provenance()``.
+``verification/``
+    ``roads.csv``, ``events.csv``, ``impacts.csv``, ``worst_event.csv`` and
+    ``verification.json`` of :mod:`truckride.verification` (its section and the end-stop
+    warning at the top).
 
 Output: ``report.html``, ``report.md`` and ``figures/*.png`` in the results folder.
 """
@@ -315,6 +319,7 @@ pre{max-width:100%;overflow-x:auto;font-size:.85em;background:#f7f7f7;padding:.5
 .conclusion{background:#eef6ee;border-left:4px solid #4a4;padding:.6em 1em}
 .infeasible{background:#fdecea;border-left:4px solid #c62828;padding:.6em 1em}
 details{margin:.6em 0}summary{cursor:pointer;color:#336}
+.warning{background:#fdecea;border-left:4px solid #c62828;padding:.6em 1em}
 """
 
 
@@ -1278,8 +1283,9 @@ def write_report(results_dir: str | Path, title: str | None = None) -> tuple[Pat
     sections: list[Section] = []
     figures: list[Figure] = []
     from truckride.report_uq import SECTIONS as UQ_SECTIONS   # present only where the study ran them
+    from truckride.verification import report_flags, report_section
     for make in (_section_problem, _section_designs, _section_limits, _section_fronts, _section_parallel,
-                 _section_bands, _section_margins, _section_modes, *UQ_SECTIONS, _section_search,
+                 _section_bands, report_section, _section_margins, _section_modes, *UQ_SECTIONS, _section_search,
                  _section_provenance):
         out = make(data)
         if out is None:
@@ -1295,16 +1301,19 @@ def write_report(results_dir: str | Path, title: str | None = None) -> tuple[Pat
 
     conclusion = _conclusion(data)
     warning = _infeasible_warning(data)
+    warnings = report_flags(data)
     desc = study.get("description", "")
     md = [f"# {title}", ""]
     if warning:
         md += ["> **No feasible design.** " + warning, ""]
+    md += [f"> **Warning.** {w}" for w in warnings] + ([""] if warnings else [])
     if desc:
         md += [desc, ""]
     md += ["**Conclusion.** " + " ".join(conclusion), ""]
     body = [f"<h1>{html.escape(title)}</h1>"]
     if warning:
         body.append("<div class='infeasible'><p><b>No feasible design.</b> " + html.escape(warning) + "</p></div>")
+    body += [f"<p class='warning'><b>Warning.</b> {html.escape(w)}</p>" for w in warnings]
     if desc:
         body.append(f"<p>{html.escape(desc)}</p>")
     box = "infeasible" if warning else "conclusion"

@@ -16,6 +16,7 @@ pitch positive nose-up, suspension values per axle with left and right lumped.
 """
 from __future__ import annotations
 
+import copy
 import dataclasses
 import math
 import tomllib
@@ -247,6 +248,9 @@ class Vehicle:
     geometry: Geometry
     axles: tuple[Axle, ...]
     components: tuple[Component, ...]
+    #: Optional ``[nonlinear]`` table: end stops, damper laws and friction keyed by element name
+    #: (parsed and validated by :func:`truckride.nonlinear.parse_nonlinear`); None: all linear.
+    nonlinear: dict | None = field(default=None, hash=False)
 
     def __post_init__(self):
         axles = tuple(self.axles)
@@ -259,6 +263,9 @@ class Vehicle:
         object.__setattr__(self, "axles", axles)
         object.__setattr__(self, "components", tuple(self.components))
         _validate(self)
+        if self.nonlinear is not None:
+            from truckride.nonlinear import validate_table  # the element laws live there
+            validate_table(self)
 
     # ------------------------------------------------------------------ construction
     @classmethod
@@ -326,8 +333,8 @@ class Vehicle:
             raise ParameterError("vehicle", type(data).__name__, "must be a table of sections")
         allowed = list(_SECTIONS) + ["axle", "component"]
         for key in data:
-            if key not in allowed:
-                raise unknown_name_error("vehicle section", key, allowed)
+            if key not in allowed + ["nonlinear"]:
+                raise unknown_name_error("vehicle section", key, allowed + ["nonlinear"])
         for key in allowed:
             if key not in data and key != "component":
                 raise ParameterError(key, None, "section is missing")
@@ -335,7 +342,7 @@ class Vehicle:
         kwargs = {name: _build(kind, data[name], name) for name, kind in _SECTIONS.items()}
         axles = _build_list(Axle, data["axle"], "axle", 2 * MAX_AXLES_PER_UNIT, minimum=2)
         components = _build_list(Component, data["component"], "component", MAX_COMPONENTS)
-        return cls(**kwargs, axles=axles, components=components)
+        return cls(**kwargs, axles=axles, components=components, nonlinear=data.get("nonlinear"))
 
     # ------------------------------------------------------------------ output
     def to_dict(self) -> dict[str, Any]:
@@ -343,6 +350,8 @@ class Vehicle:
         out: dict[str, Any] = {name: dataclasses.asdict(getattr(self, name)) for name in _SECTIONS}
         out["axle"] = [dataclasses.asdict(a) for a in self.axles]
         out["component"] = [dataclasses.asdict(c) for c in self.components]
+        if self.nonlinear is not None:
+            out["nonlinear"] = copy.deepcopy(self.nonlinear)
         return out
 
     def to_toml_string(self, header: str = "") -> str:
@@ -363,6 +372,10 @@ class Vehicle:
                 else:
                     lines += _toml_body(item)
                 lines.append("")
+        for name, spec in (self.nonlinear or {}).items():
+            lines.append(f'[nonlinear."{name}"]')
+            lines += [f"{k} = {_toml_value(v)}" for k, v in spec.items()]
+            lines.append("")
         return "\n".join(lines)
 
     def to_toml(self, path: str | Path, header: str = "") -> Path:
@@ -578,10 +591,17 @@ def _toml_body(obj, default_unit: str | None = None, default_driven: bool | None
     return lines
 
 
-def _toml_value(value) -> str:
-    if isinstance(value, bool):
-        return "true" if value else "false"
-    return repr(value)
+def _toml_value(v) -> str:
+    """A TOML value: numbers by repr, strings quoted, lists and inline tables nested."""
+    if isinstance(v, dict):
+        return "{ " + ", ".join(f"{k} = {_toml_value(x)}" for k, x in v.items()) + " }"
+    if isinstance(v, (list, tuple)):
+        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
+    if isinstance(v, str):
+        return '"' + v.replace("\\", "\\\\").replace('"', '\\"') + '"'
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    return repr(float(v)) if isinstance(v, float) else repr(v)
 
 
 def _check_value(name: str, value: float, kind: str) -> None:

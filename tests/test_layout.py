@@ -288,3 +288,24 @@ def test_nonlinear_simulation_on_other_layouts(name):
     b = nl.simulate_nonlinear(v, bump, 30.0, linear=True, fs=800.0)
     np.testing.assert_allclose(a.signals["acceleration:seat"], b.signals["acceleration:seat"], rtol=0, atol=1e-9)
     assert np.abs(b.signals["acceleration:seat"]).max() > 0.01     # the bump does move the seat
+
+
+def test_placement_on_other_layouts():
+    """Placement (cvxpy) on a tri-axle layout with four components: every EU check met, the
+    reported margins are the exact statics of the placed vehicle, and at least as good as the
+    starting positions."""
+    from truckride.limits import axle_load_margins, limit_set
+    from truckride.placement import place_components
+    data = Vehicle.embedded("eu-4x2-tri").to_dict()
+    base = data["component"][0]
+    data["component"] = [base | {"name": f"pallet-{j + 1}", "mass": 1000.0, "x": 2.0 + 3.0 * j} for j in range(4)]
+    v = Vehicle.from_dict(data)
+    ranges = {f"pallet-{j + 1}": (v.trailer_frame.x_front, v.trailer_frame.x_rear) for j in range(4)}
+    res = place_components(v, ranges=ranges, limits="eu-96-53")
+    assert res.status == "optimal", res.message
+    exact = axle_load_margins(RideModel(res.vehicle).statics().axle_loads, limit_set("eu-96-53").for_vehicle(v))
+    np.testing.assert_allclose(res.margins["margin_kg"], exact["margin_kg"], rtol=1e-12)
+    before = axle_load_margins(RideModel(v).statics().axle_loads, limit_set("eu-96-53").for_vehicle(v))
+    moved = [c for c in res.margins.index if c not in res.fixed_checks]
+    assert res.margins.loc[moved, "relative_margin"].min() >= before.loc[moved, "relative_margin"].min() - 1e-9
+    assert "trailer tri-axle" in res.margins.index

@@ -96,7 +96,9 @@ def cmd_statics(args) -> int:
     for name, vehicle in cases.items():
         s = RideModel(vehicle).statics(reference=reference)
         limits = limit_set(args.limits).for_vehicle(vehicle)
-        results[name] = (s, limits, axle_load_margins(s.axle_loads, limits))
+        margins = axle_load_margins(s.axle_loads, limits)
+        margins["clause"] = [limits.clauses.get(c, limits.source) for c in margins.index]
+        results[name] = (s, limits, margins)
     if args.json:
         out = {}
         for name, (s, limits, margins) in results.items():
@@ -114,8 +116,8 @@ def cmd_statics(args) -> int:
         print(f"Total mass {s.total_mass:.1f} kg, kingpin load {s.kingpin_load_N / 1e3:.2f} kN\n")
         print("Static axle loads")
         _print_table(s.axle_loads)
-        print(f"\nAxle-load margins against {limits.name} ({limits.source})")
-        _print_table(margins[["load_kg", "limit_kg", "margin_kg", "satisfied"]])
+        print(f"\nAxle-load margins against {limits.name}, every check with its clause")
+        _print_table(margins[["load_kg", "limit_kg", "margin_kg", "satisfied", "clause"]])
         print("\nRide heights above the road (m)")
         _print_table(s.heights.to_frame())
         print("\nPitch (degrees, nose-up positive): trailer deck against the road, cab against the tractor frame")
@@ -443,7 +445,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--load-case", action="append", metavar="NAME=FILE",
                    help="a load case (repeat; the first is the reference state whose design heights the "
                         "file states); default: the embedded laden reference and its unladen variant")
-    p.add_argument("--limits", default="us-federal", help="axle-load limit set: us-federal (default) or eu-96-53")
+    p.add_argument("--limits", default="us-federal",
+                   help="axle-load limit set: us-federal (default), us-federal-bridge (with the 23 CFR "
+                        "658.17(e) bridge formula over every axle group), eu-96-53 or eu-96-53-air")
     p.set_defaults(func=cmd_statics)
 
     p = sub.add_parser("vehicles", help="the embedded vehicles: name, layout, DOFs, mass")

@@ -1,27 +1,46 @@
 """Static axle-load limits and the margins of a vehicle's axle loads against them.
 
-A :class:`LimitSet` holds per-axle limits, axle-group (tandem) limits and a gross limit, all
-in kg. Two sets are built in:
+A :class:`LimitSet` holds per-axle limits, axle-group limits and a gross limit, all in kg, each
+with the clause it comes from. The built-in sets are rules: :meth:`LimitSet.for_vehicle` finds
+the vehicle's axle groups from the axle spacing and applies the rule to any layout.
 
 ``"us-federal"``
     23 CFR 658.17 (Interstate System and reasonable access): any one axle, including any one
     axle of a group, 20,000 lb (para. (c)); tandem axles 34,000 lb (para. (d)); gross
     80,000 lb (para. (b)). A tandem is two or more consecutive axles whose centres are more
-    than 40 in and not more than 96 in apart (23 CFR 658.5). The steer axle is given
-    12,000 lb, the rating steer axles are commonly built to: that is a component rating,
-    not a federal limit. The bridge formula (para. (e)) is not checked.
-``"eu-96-53"``
-    Council Directive 96/53/EC, Annex I, as amended by Directive (EU) 2015/719: single
-    non-driving axle 10 t (point 3.1); driving axle 11.5 t (point 3.4); tandem of a motor
-    vehicle, spacing 1.3 m to < 1.8 m, 18 t (point 3.5); tandem of a semi-trailer, same
-    spacing, 18 t (point 3.2); articulated vehicle with five axles 40 t (point 2.2.2).
-    The motor-vehicle tandem may carry 19 t where the driving axle has twin tyres and air
-    suspension (or an equivalent recognised suspension), or each driving axle has twin
-    tyres and carries at most 9.5 t; that variant is ``"eu-96-53-air"``.
+    than 40 in and not more than 96 in apart; axles closer than 40 in count as one single axle
+    (23 CFR 658.5). A group of three or more such axles has no federal group limit but the
+    bridge formula (para. (e)), applied to that group. The steer axle is given 12,000 lb, the
+    rating steer axles are commonly built to: that is a component rating, not a federal limit.
+``"us-federal-bridge"``
+    The same and the bridge formula of 23 CFR 658.17(e) over every group of two or more
+    consecutive axles::
 
-Limits name axles by their role in the 17-DOF model (``ROLES``: steer, the drive tandem,
-the trailer tandem); :meth:`LimitSet.for_vehicle` maps roles onto a vehicle's own axle names
-by position, so renamed axles keep their limits.
+        W = 500 (L N / (N - 1) + 12 N + 36)
+
+    W the gross weight on the group in lb, to the nearest 500 lb; L the distance between its
+    outer axles in ft (1 ft = 0.3048 m exactly; the exact spacing is used, where FHWA's table
+    of the formula lists whole feet); N the number of its axles. Para. (e)'s exception: two
+    consecutive tandems may carry 34,000 lb each if their outer axles are 36 ft or more apart.
+``"eu-96-53"``
+    Council Directive 96/53/EC, Annex I, as amended by Directive (EU) 2015/719. Axles whose
+    spacing is below 1.8 m form a group (at 1.8 m and over a tandem carries two single axles'
+    loads). Single non-driving axle 10 t (point 3.1), driving axle 11.5 t (point 3.4), both for
+    each tractor axle; tandem of a motor vehicle by spacing d: d < 1.0 m 11.5 t, 1.0 <= d < 1.3 m
+    16 t, 1.3 <= d < 1.8 m 18 t (point 3.5); tandem of a trailer: d < 1.0 m 11 t, 1.0 <= d < 1.3 m
+    16 t, 1.3 <= d < 1.8 m 18 t (point 3.2); tri-axle of a trailer: d <= 1.3 m 21 t,
+    1.3 < d <= 1.4 m 24 t (point 3.3; a wider tri-axle, which Annex I does not list, is given
+    24 t); articulated vehicle with five or six axles 40 t (point 2.2.2), four axles 36 t
+    (point 2.2.4; Annex I lists no fewer, the axle limits bind first). Unequal spacings take the
+    smallest.
+``"eu-96-53-air"``
+    The motor-vehicle tandem of 1.3-1.8 m may carry 19 t where the driving axle has twin tyres
+    and air suspension (or an equivalent recognised suspension), or each driving axle has twin
+    tyres and carries at most 9.5 t (point 3.5).
+
+Sets given as data name axles by the vehicle's names or by their role in the paper's layout
+(``ROLES``: steer, the drive tandem, the trailer tandem), mapped onto a vehicle's axles by
+position.
 """
 from __future__ import annotations
 
@@ -79,6 +98,10 @@ class LimitSet:
     source: str = "user-supplied"
     group_names: tuple[str, ...] = ()
     group_spacing_m: tuple[tuple[float, float] | None, ...] = field(default=())
+    #: The clause each check (axle name, group name, ``"gross"``) comes from.
+    clauses: dict = field(default_factory=dict)
+    #: The built-in rule that made the set (``for_vehicle`` applies it to another vehicle).
+    rule: str | None = None
 
     def __post_init__(self):
         if not isinstance(self.name, str) or not self.name:
@@ -126,6 +149,11 @@ class LimitSet:
                 raise ParameterError(f"limits.group_spacing_m[{i}]", s, "needs min < max")
             checked.append((lo, hi))
         object.__setattr__(self, "group_spacing_m", tuple(checked))
+        if not isinstance(self.clauses, Mapping):
+            raise ParameterError("limits.clauses", self.clauses, "must map check names to clauses")
+        object.__setattr__(self, "clauses", {str(k): str(v) for k, v in self.clauses.items()})
+        if self.rule is not None and self.rule not in _RULES:
+            raise unknown_name_error("limits.rule", self.rule, _RULES)
 
     # ------------------------------------------------------------------ queries
     @property
@@ -155,6 +183,8 @@ class LimitSet:
             If an axle name fits neither the vehicle nor the roles, or a group's spacing is
             outside the range its limit applies to.
         """
+        if self.rule is not None:
+            return _RULES[self.rule](vehicle)
         names = [a.name for a in vehicle.axles]
         used = self.axle_names
         if used <= set(names):
@@ -223,54 +253,202 @@ def _groups(groups) -> tuple[tuple[str, ...], ...]:
     return tuple(out)
 
 
-# ---------------------------------------------------------------------- built-in sets
-_TANDEMS = (("drive-1", "drive-2"), ("trailer-1", "trailer-2"))
-_TANDEM_NAMES = ("drive tandem", "trailer tandem")
+# ---------------------------------------------------------------------- built-in rules
+#: One foot in m, exact (international yard and pound, 1959); one inch = 0.0254 m.
+FT, INCH = 0.3048, 0.0254
+#: Spacing round-off (m): spacings such as 4.9 - 3.6 are not exact in binary floating point.
+_EPS = 1e-9
 
-_BUILTIN: dict[str, LimitSet] = {
-    "us-federal": LimitSet(
-        name="us-federal",
-        axle_limits_kg={"steer": 12_000 * LB, "drive-1": 20_000 * LB, "drive-2": 20_000 * LB,
-                        "trailer-1": 20_000 * LB, "trailer-2": 20_000 * LB},
-        groups=_TANDEMS,
-        group_limits_kg=(34_000 * LB, 34_000 * LB),
-        gross_limit_kg=80_000 * LB,
-        source="23 CFR 658.17(b)-(d): gross 80,000 lb, any one axle (also within a group) "
-               "20,000 lb, tandem 34,000 lb; tandem spacing over 40 in to 96 in per 23 CFR 658.5; "
-               "steer 12,000 lb is a common axle rating, not a federal limit; bridge formula "
-               "not checked",
-        group_names=_TANDEM_NAMES,
-        # Over 40 in and not over 96 in (23 CFR 658.5), in m.
-        group_spacing_m=((40 * 0.0254, 96 * 0.0254), (40 * 0.0254, 96 * 0.0254)),
-    ),
+
+def axle_groups(vehicle, max_gap: float, strict: bool = True) -> list[tuple]:
+    """Runs of consecutive axles of one unit whose every gap is below ``max_gap`` (m; at most
+    ``max_gap`` if not ``strict``), front to rear; single axles are runs of one."""
+    out: list[list] = []
+    for a in vehicle.axles:
+        prev = out[-1][-1] if out else None
+        gap = a.x - prev.x if prev is not None else math.inf
+        joined = gap < max_gap - _EPS if strict else gap <= max_gap + _EPS
+        if prev is not None and prev.unit == a.unit and joined:
+            out[-1].append(a)
+        else:
+            out.append([a])
+    return [tuple(g) for g in out]
+
+
+def _group_name(group, unit: str, used: set) -> str:
+    kind = {2: "tandem", 3: "tri-axle"}.get(len(group), f"{len(group)}-axle group")
+    name = f"{'drive' if unit == 'tractor' else 'trailer'} {kind}"
+    k, base = 2, name
+    while name in used:
+        name, k = f"{base} {k}", k + 1
+    used.add(name)
+    return name
+
+
+def _spacing(group) -> float:
+    return min(b.x - a.x for a, b in zip(group, group[1:]))
+
+
+def _in_class(d: float, classes):
+    """The (lo, hi, tonnes, clause) of the class holding spacing d: lo <= d < hi, the edges
+    widened by the round-off allowance (a class written ``lo < d <= hi`` is marked ``"le"``)."""
+    for lo, hi, t, clause, *le in classes:
+        if le:
+            if lo + _EPS < d <= hi + _EPS:
+                return lo, hi, t, clause
+        elif lo - _EPS <= d < hi - _EPS:
+            return lo, hi, t, clause
+    return None
+
+
+_EU_MOTOR_TANDEM = ((0.0, 1.0, 11.5, "3.5 (d < 1.0 m)"), (1.0, 1.3, 16.0, "3.5 (1.0 <= d < 1.3 m)"),
+                    (1.3, 1.8, 18.0, "3.5 (1.3 <= d < 1.8 m)"))
+_EU_TRAILER_TANDEM = ((0.0, 1.0, 11.0, "3.2 (d < 1.0 m)"), (1.0, 1.3, 16.0, "3.2 (1.0 <= d < 1.3 m)"),
+                      (1.3, 1.8, 18.0, "3.2 (1.3 <= d < 1.8 m)"))
+_EU_TRAILER_TRI = ((0.0, 1.3, 21.0, "3.3 (d <= 1.3 m)", "le"), (1.3, 1.4, 24.0, "3.3 (1.3 < d <= 1.4 m)", "le"),
+                   (1.4, 1.8, 24.0, "3.3 taken beyond 1.4 m (Annex I lists no wider tri-axle)", "le"))
+_EU_SOURCE = "Directive 96/53/EC Annex I as amended by (EU) 2015/719"
+
+
+def _eu_rule(vehicle, air: bool) -> LimitSet:
+    name = "eu-96-53-air" if air else "eu-96-53"
+    axle_limits, clauses = {}, {}
+    groups, limits, names, spacing = [], [], [], []
+    used: set = set()
+    found = axle_groups(vehicle, 1.8)
+    for a in vehicle.tractor_axles:
+        t, clause = (11.5, "3.4 driving axle") if a.driven else (10.0, "3.1 single non-driving axle")
+        axle_limits[a.name], clauses[a.name] = t * 1000.0, f"{_EU_SOURCE} point {clause}: {t:g} t"
+    for g in found:
+        unit = g[0].unit
+        if len(g) == 1:
+            if unit == "trailer":
+                axle_limits[g[0].name] = 10_000.0
+                clauses[g[0].name] = f"{_EU_SOURCE} point 3.1 single non-driving axle: 10 t"
+            continue
+        table = (_EU_MOTOR_TANDEM if unit == "tractor" else _EU_TRAILER_TANDEM) if len(g) == 2 else \
+            _EU_TRAILER_TRI if len(g) == 3 and unit == "trailer" else None
+        if table is None:           # Annex I lists no such group: its axles keep their own limits
+            continue
+        lo, hi, t, clause = _in_class(_spacing(g), table)
+        if air and unit == "tractor" and lo == 1.3:
+            t, clause = 19.0, clause + " with air suspension or equivalent on the twin-tyred driving axle"
+        gname = _group_name(g, unit, used)
+        groups.append(tuple(a.name for a in g))
+        limits.append(t * 1000.0)
+        names.append(gname)
+        spacing.append((lo, hi))
+        clauses[gname] = f"{_EU_SOURCE} point {clause}: {t:g} t"
+    n = len(vehicle.axles)
+    gross, clause = (36.0, "2.2.4 articulated vehicle with four axles") if n <= 4 else \
+        (40.0, "2.2.2 articulated vehicle with five or six axles")
+    if n < 4:
+        clause += " (Annex I lists no fewer axles; the axle limits bind first)"
+    clauses["gross"] = f"{_EU_SOURCE} point {clause}: {gross:g} t"
+    source = f"{_EU_SOURCE}: " + "; ".join(f"{k} {v.split(' point ', 1)[1]}" for k, v in clauses.items())
+    return LimitSet(name=name, axle_limits_kg=axle_limits, groups=tuple(groups), group_limits_kg=tuple(limits),
+                    gross_limit_kg=gross * 1000.0, source=source, group_names=tuple(names),
+                    group_spacing_m=tuple(spacing), clauses=clauses, rule=name)
+
+
+def bridge_formula_lb(length_m: float, n_axles: int) -> float:
+    """23 CFR 658.17(e): W = 500 (L N / (N - 1) + 12 N + 36) lb to the nearest 500 lb, with L the
+    distance between the outer axles of the group in ft and N >= 2 its axles."""
+    if n_axles < 2:
+        raise ParameterError("n_axles", n_axles, "the bridge formula applies to groups of two or more axles")
+    L = length_m / FT
+    w = 500.0 * (L * n_axles / (n_axles - 1) + 12.0 * n_axles + 36.0)
+    return 500.0 * math.floor(w / 500.0 + 0.5)
+
+
+_CFR = "23 CFR 658.17"
+
+
+def _us_rule(vehicle, bridge: bool) -> LimitSet:
+    name = "us-federal-bridge" if bridge else "us-federal"
+    axle_limits, clauses = {}, {}
+    steer = vehicle.tractor_axles[0].name
+    for a in vehicle.axles:
+        if a.name == steer:
+            axle_limits[a.name] = 12_000 * LB
+            clauses[a.name] = "steer axle 12,000 lb: a common axle rating, not a federal limit"
+        else:
+            axle_limits[a.name] = 20_000 * LB
+            clauses[a.name] = f"{_CFR}(c) any one axle 20,000 lb"
+    groups, limits, names, spacing = [], [], [], []
+    used: set = set()
+    tandems = []
+    for g in axle_groups(vehicle, 96 * INCH, strict=False):
+        if len(g) == 1:
+            continue
+        gname = _group_name(g, g[0].unit, used)
+        if len(g) == 2 and _spacing(g) <= 40 * INCH + _EPS:
+            lim, lo, hi = 20_000 * LB, 0.0, 40 * INCH
+            clause = f"{_CFR}(c) single axle: centres within 40 in count as one axle (23 CFR 658.5)"
+        elif len(g) == 2:
+            lim, lo, hi = 34_000 * LB, 40 * INCH, 96 * INCH
+            clause = f"{_CFR}(d) tandem 34,000 lb (centres over 40 in, not over 96 in apart, 23 CFR 658.5)"
+            tandems.append(g)
+        elif bridge:                # the bridge check over the same axles covers it
+            continue
+        else:
+            w = bridge_formula_lb(g[-1].x - g[0].x, len(g))
+            lim, lo, hi = w * LB, 40 * INCH, 96 * INCH
+            clause = f"{_CFR}(e) bridge formula for the group: {w:,.0f} lb (no federal tridem limit)"
+        groups.append(tuple(a.name for a in g))
+        limits.append(lim)
+        names.append(gname)
+        spacing.append((lo, hi))
+        clauses[gname] = clause
+    if bridge:
+        axles = vehicle.axles
+        pairs = {(t1[0].name, t2[-1].name) for t1, t2 in zip(tandems, tandems[1:])
+                 if axles.index(t2[0]) == axles.index(t1[-1]) + 1}
+        for i in range(len(axles)):
+            for j in range(i + 1, len(axles)):
+                g = axles[i:j + 1]
+                length = g[-1].x - g[0].x
+                w = bridge_formula_lb(length, len(g))
+                clause = (f"{_CFR}(e) bridge formula, N = {len(g)}, L = {length / FT:.2f} ft: "
+                          f"{w:,.0f} lb")
+                if (g[0].name, g[-1].name) in pairs and length >= 36 * FT - _EPS and w < 68_000:
+                    w = 68_000.0
+                    clause += "; two consecutive tandems 36 ft or more apart: 34,000 lb each, 68,000 lb"
+                gname = f"bridge {g[0].name} to {g[-1].name}"
+                groups.append(tuple(a.name for a in g))
+                limits.append(w * LB)
+                names.append(gname)
+                spacing.append(None)
+                clauses[gname] = clause
+    clauses["gross"] = f"{_CFR}(b) gross 80,000 lb"
+    source = (f"{_CFR}(b)-(d): gross 80,000 lb, any one axle (also within a group) 20,000 lb, tandem "
+              "34,000 lb; tandem spacing over 40 in to 96 in per 23 CFR 658.5; steer 12,000 lb is a "
+              "common axle rating, not a federal limit; " +
+              ("bridge formula 658.17(e) over every group of two or more consecutive axles" if bridge else
+               "bridge formula 658.17(e) only for groups of three or more (us-federal-bridge checks it "
+               "over every group)"))
+    return LimitSet(name=name, axle_limits_kg=axle_limits, groups=tuple(groups), group_limits_kg=tuple(limits),
+                    gross_limit_kg=80_000 * LB, source=source, group_names=tuple(names),
+                    group_spacing_m=tuple(spacing), clauses=clauses, rule=name)
+
+
+_RULES = {
+    "us-federal": lambda v: _us_rule(v, bridge=False),
+    "us-federal-bridge": lambda v: _us_rule(v, bridge=True),
+    "eu-96-53": lambda v: _eu_rule(v, air=False),
+    "eu-96-53-air": lambda v: _eu_rule(v, air=True),
 }
-
-
-def _eu(name: str, drive_tandem_t: float, note: str) -> LimitSet:
-    return LimitSet(
-        name=name,
-        axle_limits_kg={"steer": 10_000.0, "drive-1": 11_500.0, "drive-2": 11_500.0},
-        groups=_TANDEMS,
-        group_limits_kg=(drive_tandem_t * 1000.0, 18_000.0),
-        gross_limit_kg=40_000.0,
-        source="Directive 96/53/EC Annex I as amended by (EU) 2015/719: single non-driving "
-               "axle 10 t (3.1), driving axle 11.5 t (3.4), motor-vehicle tandem 1.3-1.8 m "
-               f"{drive_tandem_t:g} t (3.5){note}, semi-trailer tandem 1.3-1.8 m 18 t (3.2), "
-               "five-axle articulated vehicle 40 t (2.2.2)",
-        group_names=_TANDEM_NAMES,
-        # 1.3 m <= d < 1.8 m; the upper bound is taken as inclusive here.
-        group_spacing_m=((1.3, 1.8), (1.3, 1.8)),
-    )
-
-
-_BUILTIN["eu-96-53"] = _eu("eu-96-53", 18.0, "")
-_BUILTIN["eu-96-53-air"] = _eu(
-    "eu-96-53-air", 19.0,
-    " with twin tyres and air (or equivalent) suspension on the driving axle, or each "
-    "driving axle on twin tyres carrying at most 9.5 t")
-
 #: Names of the built-in limit sets.
-LIMIT_SETS: tuple[str, ...] = tuple(_BUILTIN)
+LIMIT_SETS: tuple[str, ...] = tuple(_RULES)
+_BUILTIN: dict[str, LimitSet] = {}
+
+
+def _builtin(name: str) -> LimitSet:
+    """A built-in rule applied to the reference vehicle (the paper's layout, role names)."""
+    if name not in _BUILTIN:
+        from truckride.vehicle import Vehicle
+        _BUILTIN[name] = _RULES[name](Vehicle.reference())
+    return _BUILTIN[name]
 
 
 def limit_set(spec: str | Mapping | LimitSet = "us-federal") -> LimitSet:
@@ -279,9 +457,10 @@ def limit_set(spec: str | Mapping | LimitSet = "us-federal") -> LimitSet:
     Parameters
     ----------
     spec : str, dict or LimitSet
-        One of ``LIMIT_SETS``, or a dict with keys ``axle_limits_kg``, ``groups``,
+        One of ``LIMIT_SETS`` (a rule, given here for the reference vehicle; ``for_vehicle``
+        applies it to another), or a dict with keys ``axle_limits_kg``, ``groups``,
         ``group_limits_kg``, ``gross_limit_kg`` and optionally ``name``, ``source``,
-        ``group_names``, ``group_spacing_m``.
+        ``group_names``, ``group_spacing_m``, ``clauses``.
 
     Returns
     -------
@@ -300,9 +479,9 @@ def limit_set(spec: str | Mapping | LimitSet = "us-federal") -> LimitSet:
     if isinstance(spec, LimitSet):
         return spec
     if isinstance(spec, str):
-        if spec not in _BUILTIN:
-            raise unknown_name_error("limits", spec, _BUILTIN)
-        return _BUILTIN[spec]
+        if spec not in _RULES:
+            raise unknown_name_error("limits", spec, _RULES)
+        return _builtin(spec)
     if isinstance(spec, Mapping):
         known = [f.name for f in fields(LimitSet)]
         for key in spec:

@@ -29,9 +29,9 @@ docs: $(STAMP)
 # last, on a machine left otherwise idle). Grid chunks of earlier runs are removed first: a
 # chunk holds the metric columns of the code that wrote it, so resuming one would keep stale
 # columns.
-STUDY_FILES := studies/default_study.toml studies/payload_eu_study.toml studies/robust_study.toml
+STUDY_FILES := studies/default_study.toml studies/payload_eu_study.toml studies/robust_study.toml studies/eu_4x2_tri_study.toml
 results: $(STAMP)
-	rm -rf results/default_study/grid/chunks results/payload_eu_study/grid/chunks results/robust_study/grid/chunks
+	rm -rf results/default_study/grid/chunks results/payload_eu_study/grid/chunks results/robust_study/grid/chunks results/eu_4x2_tri_study/grid/chunks
 	for f in $(STUDY_FILES); do $(BIN)/truckride study run $$f --restart --yes --no-progress || exit 1; done
 	$(BIN)/python studies/reproduce_paper.py
 	$(BIN)/python studies/spivey_grid.py --restart --no-progress

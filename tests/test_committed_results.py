@@ -22,7 +22,7 @@ RESULTS = ROOT / "results"
 COMMITTED = sorted(p.name for p in RESULTS.iterdir() if p.is_dir() and not p.name.startswith("_"))
 #: Producers of each committed folder: study files (run by ``truckride study run``) and scripts.
 STUDY_FILES = {"default_study": "studies/default_study.toml", "payload_eu_study": "studies/payload_eu_study.toml",
-               "robust_study": "studies/robust_study.toml"}
+               "robust_study": "studies/robust_study.toml", "eu_4x2_tri_study": "studies/eu_4x2_tri_study.toml"}
 SCRIPTS = {"reproduce_paper": ["reproduce_paper"], "spivey_grid": ["spivey_grid"],
            "placement_then_ride": ["placement_then_ride"], "optimise_casadi": ["optimise_casadi"],
            "benchmarks": ["benchmark_evaluator", "benchmark_grid"]}

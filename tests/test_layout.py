@@ -309,3 +309,38 @@ def test_placement_on_other_layouts():
     moved = [c for c in res.margins.index if c not in res.fixed_checks]
     assert res.margins.loc[moved, "relative_margin"].min() >= before.loc[moved, "relative_margin"].min() - 1e-9
     assert "trailer tri-axle" in res.margins.index
+
+
+@pytest.mark.slow
+def test_eu_study_runs_every_stage(tmp_path):
+    """The EU example study in quick mode: default design space of the layout, grid, NLP, Pareto
+    front, report and verification stage on the eu-4x2-tri vehicle."""
+    from truckride.study import run_study
+    path = Path(__file__).resolve().parents[1] / "studies" / "eu_4x2_tri_study.toml"
+    result = run_study(path, out_dir=tmp_path / "eu", quick=True, progress=False)
+    assert result.chosen is not None
+    written = {p.name for p in (tmp_path / "eu").rglob("*")}
+    assert {"study.json", "report.html"} <= written, written
+    text = (tmp_path / "eu" / "study.json").read_text()
+    assert "axle_load.trailer_tri-axle.laden" in text and "component-2.stiffness" in text
+
+
+@pytest.mark.parametrize("name", ["eu-4x2-tri", "eu-6x2-tri"])
+def test_searches_on_other_layouts(name):
+    """The default design space, the NumPy evaluator (fast Woodbury path against a model rebuilt
+    per design), a small grid and a short NLP on each embedded layout."""
+    from truckride.design import Constraints, DesignProblem, default_variable_names
+    from truckride.vehicle import UNLADEN_VARIANT
+    lc = {"laden": Vehicle.embedded(name), "unladen": Vehicle.embedded(UNLADEN_VARIANT[name])}
+    p = DesignProblem(load_cases=lc, constraints=Constraints(axle_limits="eu-96-53"))
+    assert [v.name for v in p.variables] == list(default_variable_names(lc["laden"]))
+    base = p.evaluate(p.baseline())
+    assert base["feasible"], base["binding"]
+    X = np.array([p.baseline(), p.baseline() * 1.3])
+    assert p.fast
+    fast = p.evaluate_batch(X)
+    p._cache["fast"] = False                 # the slow path: a RideModel rebuilt per design
+    slow = p.evaluate_batch(X)
+    num = [c for c in fast.columns if fast[c].dtype.kind == "f"]
+    # The Woodbury update is exact algebra: 1e-9 relative (round-off of the r x r solves).
+    np.testing.assert_allclose(fast[num].to_numpy(), slow[num].to_numpy(), rtol=1e-9, atol=1e-12)

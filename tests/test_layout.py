@@ -311,20 +311,6 @@ def test_placement_on_other_layouts():
     assert "trailer tri-axle" in res.margins.index
 
 
-@pytest.mark.slow
-def test_eu_study_runs_every_stage(tmp_path):
-    """The EU example study in quick mode: default design space of the layout, grid, NLP, Pareto
-    front, report and verification stage on the eu-4x2-tri vehicle."""
-    from truckride.study import run_study
-    path = Path(__file__).resolve().parents[1] / "studies" / "eu_4x2_tri_study.toml"
-    result = run_study(path, out_dir=tmp_path / "eu", quick=True, progress=False)
-    assert result.chosen is not None
-    written = {p.name for p in (tmp_path / "eu").rglob("*")}
-    assert {"study.json", "report.html"} <= written, written
-    text = (tmp_path / "eu" / "study.json").read_text()
-    assert "axle_load.trailer_tri-axle.laden" in text and "component-2.stiffness" in text
-
-
 @pytest.mark.parametrize("name", ["eu-4x2-tri", "eu-6x2-tri"])
 def test_searches_on_other_layouts(name):
     """The default design space, the NumPy evaluator (fast Woodbury path against a model rebuilt

@@ -38,6 +38,7 @@ results: $(STAMP)
 	$(BIN)/python studies/placement_then_ride.py
 	$(BIN)/python studies/optimise_casadi.py
 	$(BIN)/python studies/benchmark_evaluator.py
+	$(BIN)/python studies/benchmark_layouts.py
 	$(BIN)/python studies/benchmark_grid.py
 	$(BIN)/python studies/benchmark_uq.py
 

@@ -14,7 +14,8 @@ the European layouts beside it:
 
 Each task runs in its own process, the two code versions alternating round by round so that a
 change of machine load falls on both; the figure is the median over rounds of each round's
-median. BLAS is pinned to one thread. The goal: the paper layout no more than 10 % slower. ``--quick`` times the first two tasks only.
+median. BLAS is pinned to one thread. The goal: the paper layout no more than 10 % slower.
+``--quick`` times the first two tasks only.
 Usage: ``python studies/benchmark_layouts.py [--quick] [--out DIR]``; ``--quick`` writes under
 ``results/_scratch/benchmarks/``.
 """

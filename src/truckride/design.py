@@ -390,11 +390,10 @@ class DesignProblem:
         """Build a problem from a study configuration (the parsed study TOML).
 
         Keys (all optional): ``load_cases`` (name -> an embedded vehicle's name,
-        ``truckride.vehicle.EMBEDDED``, or a TOML path relative to ``base_dir``), ``variables`` (list of Variable fields; or ``design`` with
-        ``names``, ``factors``, ``levels``), ``scenarios`` (list of Scenario fields),
+        ``truckride.vehicle.EMBEDDED``, or a TOML path relative to ``base_dir``), ``variables``
+        (list of Variable fields; or ``design`` with ``names``, ``factors``, ``levels``), ``scenarios`` (list of Scenario fields),
         ``objective`` (Objective fields) and ``constraints`` (Constraints fields).
         """
-        from pathlib import Path
         allowed = ("load_cases", "variables", "design", "scenarios", "objective", "constraints", "grid")
         for key in config:
             if key not in allowed:

@@ -6,7 +6,8 @@ Equations of motion (Walhekar and Burande, eq. 3)::
 
 with X the DOFs (for the paper's layout, its 17 in the order of eq. 4) and U the road elevation
 under each axle (eq. 5). Any layout of :mod:`truckride.vehicle` is built by one generic path,
-:class:`Assembly` (bodies, modal beams, spring/damper elements, road inputs at tyres). The model is assembled from a table of spring/damper elements. Each element joins
+:class:`Assembly` (bodies, modal beams, spring/damper elements, road inputs at tyres).
+The model is assembled from a table of spring/damper elements. Each element joins
 two points whose vertical motion is a fixed linear combination of DOFs, so its extension is
 ``d @ X - u_road`` (``u_road`` only for tyres) with a constant connection vector ``d``.
 Its potential energy ``k (d X - u)^2 / 2`` and Rayleigh dissipation ``c (d X' - u')^2 / 2``
@@ -167,6 +168,7 @@ class Assembly:
 
     def __init__(self):
         self.dofs: list[str] = []
+        self._index: dict[str, int] = {}
         self.masses: list[float] = []
         #: Heave DOFs (carry weight) with the x of their body's CG.
         self.heave: dict[str, float] = {}
@@ -181,6 +183,7 @@ class Assembly:
             raise ParameterError("dof", name, "is already a DOF of the assembly; DOF names must be unique")
         if not (math.isfinite(mass) and mass > 0):
             raise ParameterError(f"{name} mass", mass, "must be a finite mass or inertia > 0")
+        self._index[name] = len(self.dofs)
         self.dofs.append(name)
         self.masses.append(float(mass))
 
@@ -228,16 +231,17 @@ class Assembly:
     def row(self, terms: dict) -> np.ndarray:
         """DOF coefficients as a row over :attr:`dofs`."""
         out = np.zeros(len(self.dofs))
-        index = {d: i for i, d in enumerate(self.dofs)}
         for dof, coef in terms.items():
-            out[index[dof]] += coef
+            out[self._index[dof]] += coef
         return out
 
     def elements(self) -> list[Element]:
         """The element table, connection vectors over the final DOF list."""
         out = []
         for name, kind, x, terms, other, road, k, c, kn, cn, extra in self._elements:
-            d = self.row(terms) - self.row(other) if other else self.row(terms)
+            d = self.row(terms)
+            for dof, coef in other.items():
+                d[self._index[dof]] -= coef
             out.append(Element(name, kind, x, d, road, k, c, kn, cn, **extra))
         return out
 

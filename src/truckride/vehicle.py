@@ -194,7 +194,8 @@ class Geometry:
 #: The embedded vehicles: name -> (package data file, what it is). ``Vehicle.load`` takes a name
 #: or a file; each file's header documents and cites its values.
 EMBEDDED: dict[str, tuple[str, str]] = {
-    "reference": ("reference_vehicle.toml", "laden 6x4 tractor, tandem semi-trailer, US 80,000 lb class (the paper's layout)"),
+    "reference": ("reference_vehicle.toml",
+                  "laden 6x4 tractor, tandem semi-trailer, US 80,000 lb class (the paper's layout)"),
     "unladen": ("unladen_vehicle.toml", "the reference without payload"),
     "eu-4x2-tri": ("eu_4x2_tri_vehicle.toml", "laden EU 4x2 tractor, tri-axle semi-trailer, 40 t class"),
     "eu-4x2-tri-unladen": ("eu_4x2_tri_unladen.toml", "eu-4x2-tri without payload"),

@@ -65,7 +65,7 @@ from scipy import signal
 
 from truckride import iso2631
 from truckride.errors import ParameterError, unknown_name_error
-from truckride.model import DOFS, RideModel
+from truckride.model import RideModel
 from truckride.profiles import (AxleInputs, EventRoad, MeasuredProfile, SynthesisedInput, _foh, _RoadInput)
 from truckride.response import ACCELERATION, F_MAX, F_MIN, FrequencyGrid, as_model, kmh_to_ms, output_specs, ride
 from truckride.road import RoadProfile
@@ -486,7 +486,7 @@ def _build_system(model: RideModel, laws: dict, lift_off: bool) -> _System:
                 channels.append(_Channel("tyre", e.name, i, None))
     # Contiguous blocks by kind, so the integrator works on slices (views), not index arrays.
     channels.sort(key=lambda c: ("stop", "rate", "tyre").index(c.kind))
-    D = np.array([t.D[c.row] for c in channels]) if channels else np.zeros((0, len(DOFS)))
+    D = np.array([t.D[c.row] for c in channels]) if channels else np.zeros((0, model.n_dof))
     return _System(model=model, laws=laws, channels=channels, D=D, off=off, m_eff=m_eff)
 
 
@@ -501,7 +501,7 @@ def _extend(x: np.ndarray, y: np.ndarray):
 # --------------------------------------------------------------------------- step
 def _mode_bounds(model: RideModel) -> tuple[float, float]:
     """Fastest mode |lambda| / 2 pi (Hz) and least decay rate min(-Re lambda) (1/s) of the linear model."""
-    n = len(DOFS)
+    n = model.n_dof
     Minv = np.diag(1.0 / np.diag(model.M))
     F = np.block([[np.zeros((n, n)), np.eye(n)], [-Minv @ model.K, -Minv @ model.C]])
     lam = np.linalg.eigvals(F)
@@ -542,10 +542,10 @@ def choose_step(systems: list[_System], road_fmax: float) -> tuple[float, dict]:
 
 # --------------------------------------------------------------------------- integrator
 def _discretise(model: RideModel, D: np.ndarray, h: float):
-    n = len(DOFS)
+    n = model.n_dof
     Minv = np.diag(1.0 / np.diag(model.M))
     F = np.block([[np.zeros((n, n)), np.eye(n)], [-Minv @ model.K, -Minv @ model.C]])
-    G = np.vstack([np.zeros((n, 10 + len(D))), np.hstack([Minv @ model.B, Minv @ model.A, Minv @ D.T])])
+    G = np.vstack([np.zeros((n, 2 * len(model.inputs) + len(D))), np.hstack([Minv @ model.B, Minv @ model.A, Minv @ D.T])])
     return _foh(F, G, h)
 
 
@@ -558,24 +558,25 @@ def _integrate(systems: list[_System], inp: AxleInputs, h: float):
     on its own stretch of one concatenated np.interp table.
     """
     B = len(systems)
-    nd = len(DOFS)
+    nd = systems[0].model.n_dof
+    nu = 2 * len(systems[0].model.inputs)                            # road and its rate per axle
     nx = 2 * nd
     n = inp.n
-    W = np.vstack([inp.U, inp.dU])                                   # (10, n)
+    W = np.vstack([inp.U, inp.dU])                                   # (nu, n)
     chans = systems[0].channels
     nc = len(chans)
     kinds = np.array([c.kind for c in chans] if nc else [], dtype=object)
     # Channel argument = Qc^T s + road part + constant, per design.
     Phi = np.empty((B, nx, nx))
-    Gu0, Gu1 = np.empty((B, nx, 10)), np.empty((B, nx, 10))
+    Gu0, Gu1 = np.empty((B, nx, nu)), np.empty((B, nx, nu))
     Gf0, Gf1 = np.empty((B, nx, nc)), np.empty((B, nx, nc))
     Qc = np.zeros((B, nx, nc))
-    Rc = np.zeros((B, 10, nc))
+    Rc = np.zeros((B, nu, nc))
     c0 = np.zeros((B, nc))
     xs_all, ys_all = {"stop": [], "rate": []}, {"stop": [], "rate": []}
     for b, s in enumerate(systems):
         P, G0, G1 = _discretise(s.model, s.D, h)
-        Phi[b], Gu0[b], Gu1[b], Gf0[b], Gf1[b] = P, G0[:, :10], G1[:, :10], G0[:, 10:], G1[:, 10:]
+        Phi[b], Gu0[b], Gu1[b], Gf0[b], Gf1[b] = P, G0[:, :nu], G1[:, :nu], G0[:, nu:], G1[:, nu:]
         st = s.model.statics().elements["force_N"].to_numpy(float)
         for j, c in enumerate(s.channels):
             d = s.model.table.D[c.row]
@@ -589,7 +590,7 @@ def _integrate(systems: list[_System], inp: AxleInputs, h: float):
             else:                       # -contact = -(F_static + k (U - d X) + c (U' - d X'))
                 e = s.model.elements[c.row]
                 Qc[b, :nd, j], Qc[b, nd:, j] = e.stiffness * d, e.damping * d
-                Rc[b, e.road, j], Rc[b, 5 + e.road, j] = -e.stiffness, -e.damping
+                Rc[b, e.road, j], Rc[b, nu // 2 + e.road, j] = -e.stiffness, -e.damping
                 c0[b, j] = -st[c.row]
             if c.kind in xs_all:
                 xs_all[c.kind].append(c.table[0] + shift)
@@ -724,7 +725,7 @@ class NonlinearResult:
     ----------
     signals : pandas.DataFrame
         Index t (s) over the record (after the run-in). Columns ``displacement:<dof>`` (m or
-        rad, from static equilibrium) for all 17 DOFs, ``acceleration:<location>`` (m/s^2) at
+        rad, from static equilibrium) for every DOF, ``acceleration:<location>`` (m/s^2) at
         the locations of :func:`truckride.response.output_specs`, ``stroke:<element>`` (m,
         extension d X as output_specs), ``deflection:<element>`` (m from the design position,
         compression positive) and ``stop_force:<element>`` (N) for elements with stops,
@@ -832,12 +833,12 @@ def _episodes(mask: np.ndarray) -> int:
 def _frames(sys_: _System, inp: AxleInputs, states: np.ndarray, f: np.ndarray, h: float):
     """Signals and weighted accelerations of one design (whole run incl. run-in)."""
     m = sys_.model
-    nd = len(DOFS)
+    nd = m.n_dof
     X, V = states[:, :nd], states[:, nd:]
     U, dU = inp.U.T, inp.dU.T
     Minv = 1.0 / np.diag(m.M)
     acc = (-(X @ m.K.T) - V @ m.C.T + U @ m.B.T + dU @ m.A.T + f @ sys_.D) * Minv
-    cols = {f"displacement:{d}": X[:, i] for i, d in enumerate(DOFS)}
+    cols = {f"displacement:{d}": X[:, i] for i, d in enumerate(m.dofs)}
     specs = output_specs(m)
     for o in specs:
         if o.quantity == ACCELERATION:
@@ -853,7 +854,10 @@ def _frames(sys_: _System, inp: AxleInputs, states: np.ndarray, f: np.ndarray, h
             cols[f"stop_force:{c.element}"] = np.interp(defl, *c.table)
     st = m.statics().elements["force_N"].to_numpy(float)
     lift = any(c.kind == "tyre" for c in sys_.channels)
-    for e, axle in zip([e for e in m.elements if e.kind == "tire"], m.vehicle.axles):
+    for e in m.elements:
+        if e.kind != "tire":
+            continue
+        axle = m.vehicle.axles[e.road]
         row = t.index(e.name)
         load = st[row] + e.stiffness * (U[:, e.road] - X @ e.d) + e.damping * (dU[:, e.road] - V @ e.d)
         if lift:

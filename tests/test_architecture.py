@@ -5,7 +5,7 @@ from pathlib import Path
 import pytest
 
 SRC = Path(__file__).resolve().parents[1] / "src" / "truckride"
-PHYSICS = ("vehicle", "model", "road", "iso2631", "response", "timedomain", "limits")
+PHYSICS = ("vehicle", "model", "road", "iso2631", "response", "kernel", "timedomain", "limits")
 FORBIDDEN = {"joblib", "casadi", "cvxpy", "matplotlib", "dask", "distributed"}
 
 

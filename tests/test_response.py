@@ -4,6 +4,7 @@ import math
 import numpy as np
 import pytest
 
+from truckride import kernel
 from truckride.errors import ParameterError
 from truckride.model import DOFS, HEAVE_DOFS, RideModel
 from truckride.response import (ACCELERATION, FrequencyGrid, OutputSpec, RideEvaluator, RideResult,
@@ -227,3 +228,75 @@ def test_frequency_response_of_all_dofs(model):
     assert -0.6 < np.angle(h) < -0.2
     with pytest.raises(ParameterError, match="quantity"):
         frequency_response(model, 60.0, quantity="jerk")
+
+
+# ---------------------------------------------------------------- compiled kernel
+needs_numba = pytest.mark.skipif(not kernel.available(), reason="numba is not installed")
+
+
+@needs_numba
+@pytest.mark.parametrize("factor", [4.0, 20.0])
+@pytest.mark.parametrize("weighting", ["Wk", "Wd"])
+def test_compiled_kernel_equals_numpy_path(model, factor, weighting):
+    """The compiled kernel and the stacked LAPACK solves (the reference) agree to 1e-12 over
+    the default design space (k, c at 1/4-4x the reference) and a wider one (1/20-20x); three
+    speeds and two roads in one call. Both are exact to rounding, so any formula slip (a
+    missing pivot, a wrong sign of s, a mixed-up road or speed axis) shows far above 1e-12."""
+    rng = np.random.default_rng(11)
+    ev = RideEvaluator(model, design_elements=DESIGN_ELEMENTS)
+    k = ev.k0 * np.exp(rng.uniform(-np.log(factor), np.log(factor), (40, 6)))
+    c = ev.c0 * np.exp(rng.uniform(-np.log(factor), np.log(factor), (40, 6)))
+    dk, dc = ev.absolute_to_delta(k, c)
+    roads = [get_road("smooth-highway"), get_road("rough-runway")]
+    speeds = [40 / 3.6, 60 / 3.6, 90 / 3.6]
+    fast = ev.mean_squares(speeds, roads, dk, dc, weighting, kernel="compiled")
+    ref = ev.mean_squares(speeds, roads, dk, dc, weighting, kernel="numpy")
+    for a, b in zip(fast, ref):
+        assert a.shape == b.shape
+        np.testing.assert_allclose(a, b, rtol=1e-12, atol=0)
+
+
+@needs_numba
+@pytest.mark.parametrize("elements", [["seat"], ["fifth_wheel", "seat"], "all"])
+def test_compiled_kernel_any_number_of_elements(model, elements):
+    """r = 1, 2 and every non-tyre element (14: suspensions and frame beaming too), in any
+    order: the same numbers as the reference path."""
+    names = elements if elements != "all" else [
+        n for n, kind in zip(model.table.names, model.table.kinds) if kind != "tire"]
+    ev = RideEvaluator(model, design_elements=names)
+    rng = np.random.default_rng(len(names))
+    dk = ev.k0 * (np.exp(rng.uniform(-1.4, 1.4, (7, len(names)))) - 1)
+    dc = ev.c0 * (np.exp(rng.uniform(-1.4, 1.4, (7, len(names)))) - 1)
+    road = [get_road("highway-gravel")]
+    for a, b in zip(ev.mean_squares([25.0], road, dk, dc, kernel="compiled"),
+                    ev.mean_squares([25.0], road, dk, dc, kernel="numpy")):
+        np.testing.assert_allclose(a, b, rtol=1e-12, atol=0)
+
+
+@needs_numba
+def test_compiled_kernel_pivots(model):
+    """A design that zeroes the first diagonal entry of I + Delta G at one grid frequency:
+    elimination without row exchanges would divide by (rounding-level) zero there, so only a
+    pivoting kernel matches the LAPACK reference."""
+    ev = RideEvaluator(model, design_elements=DESIGN_ELEMENTS)
+    f0 = 57
+    delta = -1.0 / ev._G[f0, 0, 0]                         # 1 + delta G_00 = 0 at grid node f0
+    w0 = 2 * np.pi * ev.grid.f[f0]
+    dk = np.full((1, 6), 0.0)
+    dc = np.full((1, 6), 0.0)
+    dk[0, 0], dc[0, 0] = delta.real, delta.imag / w0
+    dk[0, 1:] = 0.3 * ev.k0[1:]                           # the other rows non-trivial too
+    lhs = np.eye(6) + (dk[0] + 1j * w0 * dc[0])[:, None] * ev._G[f0]
+    assert abs(lhs[0, 0]) < 1e-12 * np.abs(lhs).max()
+    road = [get_road("smooth-highway")]
+    for a, b in zip(ev.mean_squares([SPEED], road, dk, dc, kernel="compiled"),
+                    ev.mean_squares([SPEED], road, dk, dc, kernel="numpy")):
+        np.testing.assert_allclose(a, b, rtol=1e-10, atol=0)
+
+
+def test_unknown_kernel(model):
+    ev = RideEvaluator(model, design_elements=["seat"])
+    with pytest.raises(ParameterError, match="kernel.*compiled"):
+        ev.mean_squares([SPEED], [get_road("smooth-highway")], [[1.0]], [[0.0]], kernel="fortran")
+    with pytest.raises(ParameterError, match="weighting"):
+        ev.mean_squares([SPEED], [get_road("smooth-highway")], [[1.0]], [[0.0]], weighting="Wz")

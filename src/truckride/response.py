@@ -29,7 +29,7 @@ from functools import cached_property
 import numpy as np
 import pandas as pd
 
-from truckride import iso2631
+from truckride import iso2631, kernel
 from truckride.errors import ParameterError, unknown_name_error
 from truckride.model import DOFS, RideModel
 from truckride.road import RoadPSD, get_road
@@ -48,6 +48,9 @@ F_MIN, F_MAX = 0.1, 50.0
 N_PANELS, PANEL_ORDER = 25, 8
 
 ACCELERATION, STROKE, TYRE_FORCE = "acceleration", "stroke", "tyre_force"
+#: Implementations of ``RideEvaluator.mean_squares``: "compiled" (``truckride.kernel``, numba;
+#: the default when numba is installed) and "numpy" (stacked LAPACK solves; the reference).
+KERNELS = ("compiled", "numpy")
 QUANTITIES = (ACCELERATION, STROKE, TYRE_FORCE)
 
 
@@ -244,6 +247,11 @@ def direct_transfer(model: RideModel, f: np.ndarray, speed: float,
     return np.einsum("foi,fi->fo", ox, X) + np.einsum("foi,fi->fo", ou, b)
 
 
+def _split(z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Contiguous real and imaginary parts of a complex array."""
+    return np.ascontiguousarray(z.real), np.ascontiguousarray(z.imag)
+
+
 def naive_transfer(model: RideModel, f: np.ndarray, speed: float,
                    specs: list[OutputSpec] | None = None) -> np.ndarray:
     """The same as :func:`direct_transfer`, one 17 x 17 solve per frequency: the benchmark baseline.
@@ -316,6 +324,11 @@ class RideEvaluator:
         self._memo: dict = {}     # base responses by speed set; small
         self._q_memo: dict = {}   # road weights by speeds and roads; small
         self._eye = np.eye(len(self.design_index))
+        # The compiled kernel's layout: frequency last (contiguous), real and imaginary apart.
+        self._w = np.ascontiguousarray(s.imag)
+        self._Gri = _split(np.moveaxis(self._G, 0, -1))                              # (r, r, nf)
+        self._Eri = _split(np.moveaxis(self._E, 0, -1))                              # (n_out, r, nf)
+        self._acc_col = np.where(self._acc, np.cumsum(self._acc) - 1, -1).astype(np.int64)
 
     @property
     def n_outputs(self) -> int:
@@ -332,8 +345,10 @@ class RideEvaluator:
                 self._memo.clear()
             T = (self.model.axle_x - self.model.axle_x[0])[None, :] / speeds[:, None]     # (ns, 5)
             b = np.exp(-self._s[:, None, None] * T.T[None])                                # (nf, 5, ns)
-            self._memo[key] = (self._HU @ b, self._PU @ b)
-        return self._memo[key]
+            Y0, P0 = self._HU @ b, self._PU @ b
+            # The same in the compiled kernel's layout, (ns, n_out or r, nf).
+            self._memo[key] = (Y0, P0, _split(np.transpose(Y0, (2, 1, 0))), _split(np.transpose(P0, (2, 1, 0))))
+        return self._memo[key][:2]
 
     def _transfer(self, speeds: np.ndarray, dk: np.ndarray | None, dc: np.ndarray | None) -> np.ndarray:
         """Transfer functions laid out (n_design, nf, n_out, n_speed) for fast reductions."""
@@ -397,7 +412,8 @@ class RideEvaluator:
                                    for r in roads], axis=-1) for v in speeds])
 
     def mean_squares(self, speeds, roads: list[RoadPSD], dk=None, dc=None,
-                     weighting: str = "Wk", chunk: int = 16) -> tuple[np.ndarray, np.ndarray]:
+                     weighting: str = "Wk", chunk: int = 16, kernel: str | None = None
+                     ) -> tuple[np.ndarray, np.ndarray]:
         """Mean squares of every output for designs x speeds x roads.
 
         Parameters
@@ -410,7 +426,11 @@ class RideEvaluator:
         weighting : {"Wk", "Wd"}
             ISO 2631-1 weighting for the weighted acceleration mean squares.
         chunk : int
-            Designs per internal block: small blocks stay in cache (16 measured fastest).
+            Designs per internal block of the "numpy" kernel: small blocks stay in cache
+            (16 measured fastest).
+        kernel : {"compiled", "numpy"}, optional
+            Implementation (``KERNELS``); default "compiled" if numba is installed. Both give
+            the same numbers to rounding.
 
         Returns
         -------
@@ -422,6 +442,11 @@ class RideEvaluator:
         """
         speeds = np.atleast_1d(np.asarray(speeds, dtype=float))
         dk, dc = self._check_design(dk, dc)
+        if weighting not in self._w2:
+            raise unknown_name_error("weighting", weighting, tuple(self._w2))
+        compiled = self._use_compiled(kernel)
+        if compiled is not None and dk is not None and len(self.design_index):
+            return self._mean_squares_compiled(compiled, speeds, roads, dk, dc, weighting)
         q = self.road_weights(roads, speeds)                                          # (ns, nf, nr)
         qw = q * self._w2[weighting][None, :, None]
         n_design = 1 if dk is None else dk.shape[0]
@@ -434,6 +459,48 @@ class RideEvaluator:
             power = np.moveaxis(power, -1, 1)                                         # (nd, ns, nf, no)
             ms[lo:hi] = np.swapaxes(np.swapaxes(power, 2, 3) @ q[None], 2, 3)
             msw[lo:hi] = np.swapaxes(np.swapaxes(power[..., self._acc], 2, 3) @ qw[None], 2, 3)
+        return ms, msw
+
+    @staticmethod
+    def _use_compiled(name):
+        if name is None:
+            return kernel.get()
+        if name not in KERNELS:
+            raise unknown_name_error("kernel", name, KERNELS)
+        if name == "numpy":
+            return None
+        compiled = kernel.get()
+        if compiled is None:
+            raise ParameterError("kernel", name, "needs numba, which is not installed (pip install numba); "
+                                 "use kernel='numpy'")
+        return compiled
+
+    def _road_weights_split(self, roads, speeds, weighting):
+        """Road weights in the kernel's layout (ns, nr, nf), unweighted and |W|^2-weighted; cached."""
+        key = (speeds.tobytes(), tuple(roads), weighting)
+        if key not in self._q_memo:
+            if len(self._q_memo) > 64:
+                self._q_memo.clear()
+            q = self.road_weights(roads, speeds)
+            qw = q * self._w2[weighting][None, :, None]
+            self._q_memo[key] = (np.ascontiguousarray(np.swapaxes(q, 1, 2)),
+                                 np.ascontiguousarray(np.swapaxes(qw, 1, 2)))
+        return self._q_memo[key]
+
+    def _mean_squares_compiled(self, compiled, speeds, roads, dk, dc, weighting):
+        self._base_response(speeds)
+        _, _, (Y0r, Y0i), (P0r, P0i) = self._memo[speeds.tobytes()]
+        q, qw = self._road_weights_split(roads, speeds, weighting)
+        nd = dk.shape[0]
+        ms = np.empty((nd, len(speeds), len(roads), self.n_outputs))
+        msw = np.empty((nd, len(speeds), len(roads), int(self._acc.sum())))
+        singular = np.zeros(nd, dtype=bool)
+        compiled(self._w, *self._Gri, *self._Eri, Y0r, Y0i, P0r, P0i, q, qw, self._acc_col,
+                 np.ascontiguousarray(dk), np.ascontiguousarray(dc), ms, msw, singular)
+        if singular.any():
+            i = int(np.argmax(singular))
+            raise ParameterError("dk, dc", f"design {i}: dk={dk[i].tolist()}, dc={dc[i].tolist()}",
+                                 "make the dynamic stiffness singular at a grid frequency")
         return ms, msw
 
     @property

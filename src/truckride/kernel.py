@@ -1,0 +1,185 @@
+"""Compiled kernel of ``RideEvaluator.mean_squares``: designs x frequencies x scenarios.
+
+For each design d, frequency f and speed v the Woodbury update of :mod:`truckride.response`
+needs ``y = (I + Delta G)^-1 Delta P0`` (an r x r complex solve, r design elements) and the
+outputs ``H = Y0 - E y`` (n_out x r), whose squared magnitudes, weighted by the quadrature
+weight times the road PSD, sum to each output's mean square (paper eq. 11). NumPy does the
+r x r solves one LAPACK call per matrix (``numpy.linalg.solve`` on a stack), which costs a few
+microseconds of call overhead per 6 x 6 matrix: more than the arithmetic. This kernel does
+the same arithmetic compiled (numba), with the frequency as the innermost, contiguous index
+so that every loop runs on SIMD vectors of frequencies, real and imaginary parts apart, and
+the mean squares accumulated at once (H is never stored).
+
+The factorisation is Gaussian elimination with partial pivoting (Golub and Van Loan, Matrix
+Computations, 4th ed., alg. 3.4.1), the row exchanges done lane by lane with selects; the
+pivot is the entry of largest |z|^2 (LAPACK's zgetrf uses |Re z| + |Im z|; the two may pick
+different rows on near-ties, which changes only rounding). Results agree with the NumPy path
+to rounding (tests/test_response.py).
+
+Cost model, per design and one core (flops of real arithmetic, r design elements, nf
+frequencies, ns speeds, nr roads, n_out outputs):
+
+    t = t0 + n_design * nf * [ a r^2 + b r^3 + ns (c r^2 + e n_out r + g n_out nr) ]
+
+with a ~ 10 (forming I + Delta G and the pivot search and exchanges), b ~ 8/3 (the LU),
+c ~ 16 (right-hand side, exchanges, two triangular solves), e = 8 (the complex product E y)
+and g ~ 4 (|H|^2 times the road weights, weighted and unweighted). For the default problem
+(r = 6, nf = 200, n_out = 24, one road per speed) the E y product dominates: about 230 kflop
+of 330 kflop per design-scenario. ``results/benchmarks/scaling.md`` measures each exponent.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+_KERNEL = None
+_ERROR: Exception | None = None
+
+
+def available() -> bool:
+    """True if numba is importable and the kernel compiles."""
+    return get() is not None
+
+
+def get():
+    """The compiled kernel (compiled on first use, cached on disk by numba), or None."""
+    global _KERNEL, _ERROR
+    if _KERNEL is None and _ERROR is None:
+        try:
+            _KERNEL = _build()
+        except ImportError as exc:  # pragma: no cover - depends on the installation
+            _ERROR = exc
+    return _KERNEL
+
+
+def _build():
+    import numba
+
+    # reassoc: the sums over frequency may be vectorised; contract: fused multiply-adds;
+    # arcp: x / y as x * (1 / y). All change rounding only; no "fast" flag assumes away NaN.
+    @numba.njit(cache=True, fastmath={"reassoc", "contract", "arcp"}, boundscheck=False, nogil=True)
+    def mean_squares(w, Gr, Gi, Er, Ei, Y0r, Y0i, P0r, P0i, q, qw, acc, dk, dc, ms, msw, singular):
+        nd, r = dk.shape
+        ns, no, nf = Y0r.shape
+        nr = q.shape[1]
+        Ar = np.empty((r, r, nf))
+        Ai = np.empty((r, r, nf))
+        dr = np.empty((r, nf))
+        di = np.empty((r, nf))
+        br = np.empty((r, nf))
+        bi = np.empty((r, nf))
+        ok = np.empty(nf)
+        hr = np.empty(nf)
+        hi = np.empty(nf)
+        pw = np.empty(nf)
+        big = np.empty(nf)
+        piv = np.empty((r, nf), np.int64)
+        for d in range(nd):
+            # Delta = dk + s dc with s = j w.
+            for i in range(r):
+                a, b = dk[d, i], dc[d, i]
+                for f in range(nf):
+                    dr[i, f] = a
+                    di[i, f] = w[f] * b
+            for i in range(r):
+                for j in range(r):
+                    for f in range(nf):
+                        Ar[i, j, f] = dr[i, f] * Gr[i, j, f] - di[i, f] * Gi[i, j, f]
+                        Ai[i, j, f] = dr[i, f] * Gi[i, j, f] + di[i, f] * Gr[i, j, f]
+                for f in range(nf):
+                    Ar[i, i, f] += 1.0
+            for f in range(nf):
+                ok[f] = 1.0
+            for k in range(r):
+                for f in range(nf):
+                    big[f] = Ar[k, k, f] * Ar[k, k, f] + Ai[k, k, f] * Ai[k, k, f]
+                    piv[k, f] = k
+                for i in range(k + 1, r):
+                    for f in range(nf):
+                        m2 = Ar[i, k, f] * Ar[i, k, f] + Ai[i, k, f] * Ai[i, k, f]
+                        if m2 > big[f]:
+                            big[f] = m2
+                            piv[k, f] = i
+                for i in range(k + 1, r):
+                    for j in range(r):
+                        for f in range(nf):
+                            sw = piv[k, f] == i
+                            ar, ai, xr, xi = Ar[k, j, f], Ai[k, j, f], Ar[i, j, f], Ai[i, j, f]
+                            Ar[k, j, f] = xr if sw else ar
+                            Ai[k, j, f] = xi if sw else ai
+                            Ar[i, j, f] = ar if sw else xr
+                            Ai[i, j, f] = ai if sw else xi
+                # The pivot's reciprocal replaces it: the solves below multiply by it.
+                for f in range(nf):
+                    pr, pi = Ar[k, k, f], Ai[k, k, f]
+                    n2 = pr * pr + pi * pi
+                    if n2 == 0.0:
+                        ok[f] = 0.0
+                        n2, pr, pi = 1.0, 1.0, 0.0
+                    Ar[k, k, f] = pr / n2
+                    Ai[k, k, f] = -pi / n2
+                for i in range(k + 1, r):
+                    for f in range(nf):
+                        lr = Ar[i, k, f] * Ar[k, k, f] - Ai[i, k, f] * Ai[k, k, f]
+                        li = Ar[i, k, f] * Ai[k, k, f] + Ai[i, k, f] * Ar[k, k, f]
+                        Ar[i, k, f] = lr
+                        Ai[i, k, f] = li
+                    for j in range(k + 1, r):
+                        for f in range(nf):
+                            lr, li = Ar[i, k, f], Ai[i, k, f]
+                            Ar[i, j, f] -= lr * Ar[k, j, f] - li * Ai[k, j, f]
+                            Ai[i, j, f] -= lr * Ai[k, j, f] + li * Ar[k, j, f]
+            for f in range(nf):
+                if ok[f] == 0.0:
+                    singular[d] = True
+            for s in range(ns):
+                for i in range(r):
+                    for f in range(nf):
+                        br[i, f] = dr[i, f] * P0r[s, i, f] - di[i, f] * P0i[s, i, f]
+                        bi[i, f] = dr[i, f] * P0i[s, i, f] + di[i, f] * P0r[s, i, f]
+                for k in range(r):
+                    for i in range(k + 1, r):
+                        for f in range(nf):
+                            sw = piv[k, f] == i
+                            ar, ai, xr, xi = br[k, f], bi[k, f], br[i, f], bi[i, f]
+                            br[k, f] = xr if sw else ar
+                            bi[k, f] = xi if sw else ai
+                            br[i, f] = ar if sw else xr
+                            bi[i, f] = ai if sw else xi
+                for i in range(1, r):
+                    for j in range(i):
+                        for f in range(nf):
+                            br[i, f] -= Ar[i, j, f] * br[j, f] - Ai[i, j, f] * bi[j, f]
+                            bi[i, f] -= Ar[i, j, f] * bi[j, f] + Ai[i, j, f] * br[j, f]
+                for i in range(r - 1, -1, -1):
+                    for j in range(i + 1, r):
+                        for f in range(nf):
+                            br[i, f] -= Ar[i, j, f] * br[j, f] - Ai[i, j, f] * bi[j, f]
+                            bi[i, f] -= Ar[i, j, f] * bi[j, f] + Ai[i, j, f] * br[j, f]
+                    for f in range(nf):
+                        xr = br[i, f] * Ar[i, i, f] - bi[i, f] * Ai[i, i, f]
+                        xi = br[i, f] * Ai[i, i, f] + bi[i, f] * Ar[i, i, f]
+                        br[i, f] = xr
+                        bi[i, f] = xi
+                for o in range(no):
+                    for f in range(nf):
+                        hr[f] = Y0r[s, o, f]
+                        hi[f] = Y0i[s, o, f]
+                    for e in range(r):
+                        for f in range(nf):
+                            hr[f] -= Er[o, e, f] * br[e, f] - Ei[o, e, f] * bi[e, f]
+                            hi[f] -= Er[o, e, f] * bi[e, f] + Ei[o, e, f] * br[e, f]
+                    for f in range(nf):
+                        pw[f] = hr[f] * hr[f] + hi[f] * hi[f]
+                    a = acc[o]
+                    for ro in range(nr):
+                        t = 0.0
+                        for f in range(nf):
+                            t += pw[f] * q[s, ro, f]
+                        ms[d, s, ro, o] = t
+                        if a >= 0:
+                            t = 0.0
+                            for f in range(nf):
+                                t += pw[f] * qw[s, ro, f]
+                            msw[d, s, ro, a] = t
+
+    return mean_squares

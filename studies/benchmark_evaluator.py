@@ -1,16 +1,27 @@
-"""Benchmark the ride evaluator against a naive per-frequency loop, side by side.
+"""Benchmark the ride evaluator against a naive loop and python-control, side by side.
 
-Writes ``results/benchmarks/evaluator.md`` and ``evaluator.csv``: median time of one full
-evaluation (all outputs, default grid) by
+Writes ``results/benchmarks/evaluator.md``, ``evaluator.csv`` (one row per path and round)
+and ``evaluator.provenance.json``. Paths, all on the reference vehicle, one road, one speed,
+the default grid (200 frequencies), all 24 outputs:
 
 * ``naive``: a Python loop solving the 17 x 17 complex system at each frequency (baseline);
+* ``control``: python-control's frequency response of the same model in state-space form
+  (34 states, 5 road inputs), then the axle delays and output rows (optional: needs
+  ``pip install 'truckride[benchmark]'``);
 * ``direct``: one batched 17 x 17 solve over all frequencies (``response.direct_transfer``);
 * ``ride``: the top-level ``truckride.ride`` including the model build;
-* ``evaluator``: ``RideEvaluator.mean_squares`` for one design (Woodbury update, r = 6);
-* ``batch``: the same for 1,000 designs in one call (time per design, peak memory).
+* ``evaluator`` / ``evaluator-numpy``: ``RideEvaluator.mean_squares`` for one design (Woodbury
+  update, r = 6 design elements), compiled kernel and NumPy reference;
+* ``batch`` / ``batch-numpy``: the same for 1,000 designs in one call, time per design.
 
-BLAS is pinned to one thread so the figures are per core.
-Usage: ``python studies/benchmark_evaluator.py [--quick] [--out DIR]``.
+Every path is timed once per round, the rounds alternate, and ratios are taken within a round,
+so a load change on the shared machine hits all paths alike; the table gives the median and the
+range over rounds. Each path's flops come from ``truckride.kernel.flop_count`` (the kernel's own
+count) for the evaluator rows, and the issue's limit of 25-50 us per design-scenario (about
+250 kflop in compiled code) is set beside them. BLAS is pinned to one thread: per-core figures.
+
+Usage: ``python studies/benchmark_evaluator.py [--quick] [--rounds N] [--out DIR]``; ``--quick``
+writes under ``results/_scratch/benchmarks`` unless ``--out`` is given.
 """
 from __future__ import annotations
 
@@ -20,6 +31,7 @@ for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(_var, "1")
 
 import argparse  # noqa: E402
+import sys  # noqa: E402
 import time  # noqa: E402
 import tracemalloc  # noqa: E402
 from pathlib import Path  # noqa: E402
@@ -27,39 +39,79 @@ from pathlib import Path  # noqa: E402
 import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 
+from truckride import kernel  # noqa: E402
 from truckride.model import RideModel  # noqa: E402
 from truckride.provenance import provenance, write_json  # noqa: E402
-from truckride.response import (FrequencyGrid, RideEvaluator, direct_transfer, naive_transfer,  # noqa: E402
-                                output_specs, ride)
+from truckride.response import (FrequencyGrid, RideEvaluator, _output_operator, axle_delays,  # noqa: E402
+                                direct_transfer, naive_transfer, output_specs, ride)
 from truckride.road import get_road  # noqa: E402
 from truckride.vehicle import Vehicle  # noqa: E402
 
+ROOT = Path(__file__).resolve().parents[1]
 DESIGN_ELEMENTS = ("seat", "cab.front_mount", "cab.rear_mount", "fifth_wheel",
                    "component-1.mount", "component-2.mount")
 SPEED = 60 / 3.6
 ROAD = "rough-runway"
+#: Goals of the evaluator (per design-scenario, one core).
+GOAL_BATCH_S, GOAL_SINGLE_S = 50e-6, 0.1e-3
+#: The limit estimated from the flop count: 25-50 us per design-scenario in compiled code.
+LIMIT_S = (25e-6, 50e-6)
 
 
-def median_time(fn, repeats: int) -> float:
-    fn()  # warm up caches and imports
-    times = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
+def control_transfer_factory(model: RideModel, specs):
+    """H_y(f) through python-control, or None if it is not installed.
+
+    M x'' + C x' + K x = B u + A u' in first-order form with v = x' - M^-1 A u (so that u'
+    drops out): x' = v + M^-1 A u, v' = M^-1 (-K x - C v + (B - C M^-1 A) u), output x. The
+    state-space frequency response X/u (17 x 5 per frequency) is then combined with the axle
+    delays b_i = exp(-s T_i) and the output rows exactly as in ``direct_transfer``.
+    """
+    try:
+        import control
+    except ImportError:
+        return None
+    n = model.M.shape[0]
+    Minv = np.linalg.inv(model.M)
+    MA = Minv @ model.A
+    a = np.block([[np.zeros((n, n)), np.eye(n)], [-Minv @ model.K, -Minv @ model.C]])
+    b = np.vstack([MA, Minv @ (model.B - model.C @ MA)])
+    c = np.hstack([np.eye(n), np.zeros((n, n))])
+    sys_ = control.ss(a, b, c, np.zeros((n, model.B.shape[1])))
+
+    def transfer(f, speed):
+        w = 2 * np.pi * np.asarray(f, dtype=float)
+        s = 1j * w
+        resp = sys_.frequency_response(w, squeeze=False)
+        data = resp.frdata if hasattr(resp, "frdata") else resp.fresp  # fresp before control 0.10.2
+        G = np.moveaxis(data, -1, 0)                                    # (nf, 17, 5)
+        bdel = np.exp(-s[:, None] * axle_delays(model, speed)[None])    # (nf, 5)
+        X = np.einsum("fij,fj->fi", G, bdel)
+        ox, ou = _output_operator(specs, s)
+        return np.einsum("foi,fi->fo", ox, X) + np.einsum("foi,fi->fo", ou, bdel)
+
+    return transfer, control.__version__
+
+
+def _time(fn, inner: int) -> float:
+    t0 = time.perf_counter()
+    for _ in range(inner):
         fn()
-        times.append(time.perf_counter() - t0)
-    return float(np.median(times))
+    return (time.perf_counter() - t0) / inner
 
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--out", default="results/benchmarks")
-    parser.add_argument("--quick", action="store_true", help="fewer repeats and a smaller batch")
+    parser.add_argument("--out", type=Path, default=None,
+                        help="output folder (default results/benchmarks; --quick: results/_scratch/benchmarks)")
+    parser.add_argument("--quick", action="store_true", help="3 rounds and a batch of 100")
+    parser.add_argument("--rounds", type=int, default=None, help="rounds of all paths (default 15)")
     args = parser.parse_args(argv)
-    out = Path(args.out)
+    out = args.out or ROOT / "results" / ("_scratch/benchmarks" if args.quick else "benchmarks")
     out.mkdir(parents=True, exist_ok=True)
-    repeats = 5 if args.quick else 50
+    rounds = args.rounds or (3 if args.quick else 15)
     n_batch = 100 if args.quick else 1000
     t_start = time.perf_counter()
+    load_start = os.getloadavg()
 
     model = RideModel(Vehicle.reference())
     grid = FrequencyGrid()
@@ -67,62 +119,110 @@ def main(argv: list[str] | None = None) -> int:
     specs = output_specs(model)
     ev = RideEvaluator(model, grid, DESIGN_ELEMENTS)
     rng = np.random.default_rng(0)
-    k = ev.k0 * np.exp(rng.uniform(-1, 1, (n_batch, len(DESIGN_ELEMENTS))))
-    c = ev.c0 * np.exp(rng.uniform(-1, 1, (n_batch, len(DESIGN_ELEMENTS))))
+    k = ev.k0 * np.exp(rng.uniform(np.log(0.25), np.log(4), (n_batch, len(DESIGN_ELEMENTS))))
+    c = ev.c0 * np.exp(rng.uniform(np.log(0.25), np.log(4), (n_batch, len(DESIGN_ELEMENTS))))
     dk, dc = ev.absolute_to_delta(k, c)
+    ctl = control_transfer_factory(model, specs)
+    compiled = kernel.available()
 
     # The paths agree before they are timed.
     H_naive = naive_transfer(model, grid.f, SPEED, specs)
-    H_fast = ev.transfer([SPEED])[0, 0]
-    agreement = float(np.abs(H_fast - H_naive).max() / np.abs(H_naive).max())
+    scale = np.abs(H_naive).max()
+    agreement = {"direct": float(np.abs(direct_transfer(model, grid.f, SPEED, specs) - H_naive).max() / scale),
+                 "evaluator": float(np.abs(ev.transfer([SPEED])[0, 0] - H_naive).max() / scale)}
+    if ctl is not None:
+        agreement["control"] = float(np.abs(ctl[0](grid.f, SPEED) - H_naive).max() / scale)
+    if compiled:
+        a = ev.mean_squares([SPEED], [road], dk, dc, kernel="compiled")
+        b = ev.mean_squares([SPEED], [road], dk, dc, kernel="numpy")
+        agreement["compiled vs numpy mean squares"] = float(max(np.max(np.abs(x / y - 1)) for x, y in zip(a, b)))
 
-    rows = []
-    t_naive = median_time(lambda: naive_transfer(model, grid.f, SPEED, specs), max(3, repeats // 10))
-    rows.append(("naive", "per-frequency 17x17 solve loop (baseline)", t_naive))
-    rows.append(("direct", "batched 17x17 solve", median_time(
-        lambda: direct_transfer(model, grid.f, SPEED, specs), repeats)))
-    rows.append(("ride", "truckride.ride incl. model build", median_time(
-        lambda: ride(model.vehicle, road, 60.0, grid), repeats)))
-    rows.append(("evaluator", "RideEvaluator, one design, all outputs, mean squares", median_time(
-        lambda: ev.mean_squares([SPEED], [road], dk[:1], dc[:1]), repeats * 4)))
-    t_batch = median_time(lambda: ev.mean_squares([SPEED], [road], dk, dc), max(3, repeats // 10))
-    rows.append(("batch", f"RideEvaluator, {n_batch} designs in one call, per design", t_batch / n_batch))
+    paths = [("naive", "per-frequency 17x17 solve loop (baseline)", 1, 1,
+              lambda: naive_transfer(model, grid.f, SPEED, specs), 2)]
+    if ctl is not None:
+        paths.append(("control", f"python-control {ctl[1]} state-space frequency response + delays", 1, 1,
+                      lambda: ctl[0](grid.f, SPEED), 2))
+    paths += [
+        ("direct", "batched 17x17 solve", 1, 1, lambda: direct_transfer(model, grid.f, SPEED, specs), 5),
+        ("ride", "truckride.ride incl. model build", 1, 1, lambda: ride(model.vehicle, road, 60.0, grid), 5),
+    ]
+    if compiled:
+        paths.append(("evaluator", "RideEvaluator, one design, compiled kernel", 1, 1,
+                      lambda: ev.mean_squares([SPEED], [road], dk[:1], dc[:1], kernel="compiled"), 50))
+    paths.append(("evaluator-numpy", "RideEvaluator, one design, NumPy reference", 1, 1,
+                  lambda: ev.mean_squares([SPEED], [road], dk[:1], dc[:1], kernel="numpy"), 10))
+    if compiled:
+        paths.append(("batch", f"RideEvaluator, {n_batch} designs in one call, compiled, per design", n_batch, 1,
+                      lambda: ev.mean_squares([SPEED], [road], dk, dc, kernel="compiled"), 1))
+    paths.append(("batch-numpy", f"RideEvaluator, {n_batch} designs in one call, NumPy, per design", n_batch, 1,
+                  lambda: ev.mean_squares([SPEED], [road], dk, dc, kernel="numpy"), 1))
+    for p in paths:               # warm up: compilation, caches, imports
+        p[4]()
+
+    records = []
+    for rnd in range(rounds):
+        for name, what, per, _, fn, inner in paths:
+            records.append({"round": rnd, "path": name, "seconds": _time(fn, inner) / per})
     tracemalloc.start()
     ev.mean_squares([SPEED], [road], dk, dc)
     peak_mb = tracemalloc.get_traced_memory()[1] / 2**20
     tracemalloc.stop()
 
-    df = pd.DataFrame(rows, columns=["path", "what", "median_s"])
-    df["ms"] = df["median_s"] * 1e3
-    df["speedup_vs_naive"] = t_naive / df["median_s"]
-    df.to_csv(out / "evaluator.csv", index=False)
-    ev_ms = df.set_index("path").loc["evaluator", "ms"]
-    speedup = df.set_index("path").loc["evaluator", "speedup_vs_naive"]
+    df = pd.DataFrame(records)
+    naive = df[df["path"] == "naive"].set_index("round")["seconds"]
+    df["speedup_vs_naive"] = df["round"].map(naive) / df["seconds"]
+    df.to_csv(out / "evaluator.csv", index=False, float_format="%.6g")
+    flops = kernel.flop_count(len(DESIGN_ELEMENTS), grid.n, 1, len(specs), 1, len(ev.acceleration_labels))
+    summary = {}
+    for name, what, *_ in paths:
+        d = df[df["path"] == name]
+        summary[name] = {"what": what, "median_s": d["seconds"].median(), "min_s": d["seconds"].min(),
+                         "max_s": d["seconds"].max(), "speedup": d["speedup_vs_naive"].median(),
+                         "speedup_min": d["speedup_vs_naive"].min(), "speedup_max": d["speedup_vs_naive"].max()}
+
+    cmd = "python studies/benchmark_evaluator.py" + (" " + " ".join(sys.argv[1:]) if argv is None and sys.argv[1:] else "")
     lines = [
-        "# Evaluator benchmark",
+        "# Evaluator benchmark", "",
+        f"Command: `{cmd}`. Reference vehicle, {ROAD} at 60 km/h, default grid ({grid.n} frequencies, "
+        f"{grid.f_min:g}-{grid.f_max:g} Hz), {len(specs)} outputs (accelerations, strokes, tyre forces), "
+        f"r = {len(DESIGN_ELEMENTS)} design elements; BLAS on one thread. {rounds} rounds, every path once "
+        f"per round; 1-minute load average {load_start[0]:.2f} at the start, {os.getloadavg()[0]:.2f} at the "
+        "end (2 cores, shared: absolute times are upper bounds, the ratios within a round are the figures).",
         "",
-        f"Reference vehicle, {ROAD} at 60 km/h, default grid ({grid.n} frequencies, {grid.f_min:g}-{grid.f_max:g} Hz), "
-        f"{len(specs)} outputs (accelerations, strokes, tyre forces); BLAS on one thread; "
-        f"load average at start {os.getloadavg()[0]:.2f}. Command: `python studies/benchmark_evaluator.py"
-        f"{' --quick' if args.quick else ''}`.",
-        "",
-        "| path | what | median (ms) | speed-up vs naive |",
-        "|---|---|---|---|",
+        "| path | what | median (ms) | range (ms) | speed-up vs naive, median (range) |",
+        "|---|---|---:|---:|---:|",
     ]
-    for r in df.itertuples():
-        lines.append(f"| {r.path} | {r.what} | {r.ms:.3f} | {r.speedup_vs_naive:.1f}x |")
-    lines += [
-        "",
-        f"* One evaluation (fast path): {ev_ms:.3f} ms, {speedup:.0f}x the naive loop "
-        f"(targets: >= 20x and < 0.3 ms: {'met' if speedup >= 20 and ev_ms < 0.3 else 'NOT met'}).",
-        f"* Batch of {n_batch}: {t_batch * 1e3:.1f} ms in all, peak traced memory {peak_mb:.0f} MiB "
-        f"(target for 1,000: < 1 GB: {'met' if peak_mb < 1024 else 'NOT met'}).",
-        f"* The fast path and the naive loop agree to {agreement:.1e} (max relative difference of H).",
-        "",
-    ]
+    for name, s in summary.items():
+        lines.append(f"| {name} | {s['what']} | {s['median_s'] * 1e3:.4f} | {s['min_s'] * 1e3:.4f}-"
+                     f"{s['max_s'] * 1e3:.4f} | {s['speedup']:.1f}x ({s['speedup_min']:.1f}-{s['speedup_max']:.1f}) |")
+    ok = lambda flag: "met" if flag else "NOT met"  # noqa: E731
+    lines += ["", "## Against the goals and the flop-count limit", ""]
+    if compiled:
+        single, batch = summary["evaluator"]["median_s"], summary["batch"]["median_s"]
+        lines += [
+            f"* One design: {single * 1e3:.4f} ms (goal <= {GOAL_SINGLE_S * 1e3:g} ms: {ok(single <= GOAL_SINGLE_S)}), "
+            f"{summary['evaluator']['speedup']:.0f}x the naive loop, "
+            f"{summary['evaluator-numpy']['median_s'] / single:.1f}x the NumPy reference path.",
+            f"* Batch of {n_batch}: {batch * 1e6:.1f} us per design-scenario (goal <= {GOAL_BATCH_S * 1e6:g} us: "
+            f"{ok(batch <= GOAL_BATCH_S)}), {summary['batch-numpy']['median_s'] / batch:.1f}x the NumPy reference "
+            f"path; peak traced memory {peak_mb:.1f} MiB.",
+            f"* Flops: the kernel does {flops / 1e3:.0f} kflop per design-scenario (`truckride.kernel.flop_count`; "
+            "the issue's 250 kflop counted the solve and E y only), so the batch runs at "
+            f"{flops / batch / 1e9:.1f} GFlop/s and the single design at {flops / single / 1e9:.1f} GFlop/s. The "
+            f"issue's limit of {LIMIT_S[0] * 1e6:.0f}-{LIMIT_S[1] * 1e6:.0f} us per design-scenario (5-10 GFlop/s on "
+            f"250 kflop) puts the batch at {batch / LIMIT_S[1]:.2f}-{batch / LIMIT_S[0]:.2f} times the limit.",
+        ]
+    else:
+        lines.append("* numba is not installed: only the NumPy reference path was measured.")
+    if ctl is None:
+        lines.append("* python-control is not installed (`pip install 'truckride[benchmark]'`): no `control` row.")
+    lines += ["", "Agreement (max relative difference, before timing): "
+              + "; ".join(f"{k} {v:.1e}" for k, v in agreement.items()) + ".", ""]
     (out / "evaluator.md").write_text("\n".join(lines))
     write_json(out / "evaluator.provenance.json", provenance(
-        {"road": ROAD, "speed_kmh": 60, "n_batch": n_batch, "repeats": repeats}, time.perf_counter() - t_start))
+        {"road": ROAD, "speed_kmh": 60, "n_batch": n_batch, "rounds": rounds, "compiled": compiled,
+         "control": None if ctl is None else ctl[1], "loadavg_start": list(load_start),
+         "loadavg_end": list(os.getloadavg())}, time.perf_counter() - t_start))
     print("\n".join(lines))
     return 0
 

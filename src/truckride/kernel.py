@@ -35,6 +35,19 @@ _KERNEL = None
 _ERROR: Exception | None = None
 
 
+def flop_count(r: int, nf: int, n_speed: int = 1, n_out: int = 24, n_road: int = 1, n_acc: int = 7) -> int:
+    """Real floating-point operations of the kernel for one design, counted loop by loop.
+
+    Divisions count as one flop, comparisons and selects as none. For r = 6, nf = 200 and one
+    road per speed: about 158 kflop per design (Delta, I + Delta G, the LU) plus 320 kflop per
+    speed (solves, E y, |H|^2 and the two weighted sums), 477 kflop in all on one scenario.
+    """
+    tri = r * (r - 1) // 2
+    per_design = nf * (r + r * r * 6 + r + r * 5 + tri * 6 + sum((r - k - 1) ** 2 for k in range(r)) * 8)
+    per_speed = nf * (r * 6 + 2 * tri * 8 + r * 6 + n_out * r * 8 + n_out * 3 + 2 * n_road * (n_out + n_acc))
+    return per_design + n_speed * per_speed
+
+
 def available() -> bool:
     """True if numba is importable and the kernel compiles."""
     return get() is not None

@@ -219,7 +219,7 @@ def test_killed_run_resumes_to_the_uninterrupted_table(problem, tmp_path):
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE)
     try:
         deadline = time.monotonic() + 60
-        while len(list(chunks.glob("chunk-*.csv"))) < 4:
+        while len(list(chunks.glob("chunk-*.npz"))) < 4:
             assert proc.poll() is None, proc.communicate()
             assert time.monotonic() < deadline, "no chunks written within 60 s"
             time.sleep(0.01)
@@ -227,7 +227,7 @@ def test_killed_run_resumes_to_the_uninterrupted_table(problem, tmp_path):
     finally:
         proc.wait()
     assert proc.returncode == -signal.SIGKILL
-    done = len(list(chunks.glob("chunk-*.csv")))
+    done = len(list(chunks.glob("chunk-*.npz")))
     n = 3 * 4 * 3                                    # one design per chunk
     assert 4 <= done < n
 
@@ -251,10 +251,24 @@ def test_variable_levels_one_is_the_midpoint(tmp_path):
     assert res.table["seat.stiffness"].tolist() == pytest.approx([8000.0])
 
 
-def test_table_csv_joined_from_chunks_equals_formatting_the_table(problem, tmp_path):
+def test_table_csv_round_trips_exactly_with_text_columns(problem, tmp_path):
+    """table.csv (shortest round-trip repr) reads back bit for bit, text columns included, and
+    holds the table as it is when saved, not as the chunks were."""
     res = run_grid(problem, tmp_path / "run", method="oat", chunk_size=3, progress=False)
-    joined = (tmp_path / "run" / "table.csv").read_text()
-    assert joined == res.table.to_csv(index=False, float_format="%.17g")
-    res.table.loc[0, "objective"] = -1.0            # a changed table is formatted afresh
+    back = read_table(tmp_path / "run" / "table.csv")
+    pd.testing.assert_frame_equal(back, res.table.reset_index(drop=True), check_exact=True)
+    assert list(back["varied"][:2]) == ["base", problem.names[0]]
+    res.table.loc[0, "objective"] = -1.0
     res.save(tmp_path / "changed")
     assert read_table(tmp_path / "changed" / "table.csv")["objective"].iloc[0] == -1.0
+
+
+def test_old_csv_chunks_need_restart(problem, tmp_path):
+    """A chunk folder of the earlier CSV format is not mixed with binary chunks."""
+    chunks = tmp_path / "chunks"
+    chunks.mkdir()
+    (chunks / "chunk-00000.csv").write_text("design\n0\n")
+    with pytest.raises(ChunkMismatchError, match="restart=True"):
+        run_grid(problem, tmp_path, progress=False)
+    res = run_grid(problem, tmp_path, progress=False, restart=True)
+    assert res.chunks_evaluated > 0 and not list(chunks.glob("*.csv"))

@@ -3,7 +3,8 @@
 ``run_grid`` enumerates designs over the levels of a :class:`~truckride.design.DesignProblem`'s
 variables, evaluates them in chunks with ``joblib.Parallel`` (local processes, or a
 dask.distributed cluster when a ``Client`` is given) and checkpoints every finished chunk to
-``<out_dir>/chunks/``, so an interrupted study resumes where it stopped. The result holds the
+``<out_dir>/chunks/`` (binary ``.npz`` files, exact, written as each chunk ends), so an
+interrupted study resumes where it stopped; ``docs/cluster.md`` covers cluster runs. The result holds the
 whole table, the best design, the non-dominated set and the baseline, and saves them with
 their provenance.
 
@@ -20,6 +21,7 @@ Examples
 from __future__ import annotations
 
 import dataclasses
+import csv
 import hashlib
 import io
 import itertools
@@ -44,7 +46,8 @@ from truckride.provenance import write_json, write_provenance
 from truckride.vehicle import Vehicle
 
 METHODS = ("full", "oat")
-#: 17 significant digits: every float64 reads back bit for bit.
+#: Float format of the small CSV files (non-dominated set); ``table.csv`` is written with
+#: Python's shortest round-trip repr instead, which also reads back bit for bit and is faster.
 FLOAT_FORMAT = "%.17g"
 #: Quantities the non-dominated set is taken over (all minimised).
 NON_DOMINATED_COLUMNS = ("objective", "fifth_wheel_stroke", "aw.components", "dlc_max")
@@ -57,7 +60,8 @@ CHUNK_SECONDS = 1.5
 MIN_CHUNKS = 16
 #: Refuse grids that would not fit comfortably in memory.
 MAX_DESIGNS = 5_000_000
-MANIFEST_FORMAT = 1
+#: 2: chunks as .npz (format 1 wrote CSV chunks; such folders need restart=True).
+MANIFEST_FORMAT = 2
 
 
 class ChunkMismatchError(TruckrideError):
@@ -207,11 +211,12 @@ def evaluate_chunk(problem, start: int, X: np.ndarray) -> pd.DataFrame:
     return df
 
 
-def chunk_csv(problem, start: int, X: np.ndarray, varied=None) -> tuple[int, str]:
-    """:func:`evaluate_chunk` as CSV text (the chunk file's content), with its ``start``.
+def chunk_bytes(problem, start: int, X: np.ndarray, varied=None) -> tuple[int, bytes]:
+    """:func:`evaluate_chunk` as the bytes of its chunk file (``.npz``), with its ``start``.
 
-    Formatting in the worker keeps the main process, which only writes and parses the text,
-    from becoming the bottleneck; the text also travels to a remote dask client unchanged.
+    Binary columns cost a memory copy to write and read, where formatting every float as text
+    cost as much as evaluating it; the bytes also travel to a remote dask client unchanged, and
+    every table, fresh or resumed, is parsed from the same bytes.
 
     Parameters
     ----------
@@ -221,24 +226,64 @@ def chunk_csv(problem, start: int, X: np.ndarray, varied=None) -> tuple[int, str
     df = evaluate_chunk(problem, start, X)
     if varied is not None:
         df.insert(1, "varied", list(varied))
-    return start, df.to_csv(index=False, float_format=FLOAT_FORMAT)
+    return start, frame_bytes(df)
+
+
+def frame_bytes(df: pd.DataFrame) -> bytes:
+    """A table's columns as an uncompressed ``.npz`` (no pickles: text columns as unicode arrays)."""
+    arrays = {"columns": np.array(df.columns, dtype=str)}
+    for j, col in enumerate(df.columns):
+        values = df[col].to_numpy()
+        if values.dtype.kind not in "fiub":
+            values = values.astype(str)
+        arrays[f"c{j}"] = values
+    buf = io.BytesIO()
+    np.savez(buf, **arrays)
+    return buf.getvalue()
+
+
+def frame_from_bytes(data: bytes) -> pd.DataFrame:
+    """Inverse of :func:`frame_bytes`."""
+    with np.load(io.BytesIO(data), allow_pickle=False) as z:
+        columns = z["columns"].tolist()
+        cols = {}
+        for j, col in enumerate(columns):
+            values = z[f"c{j}"]
+            cols[col] = values.astype(object) if values.dtype.kind == "U" else values
+    return pd.DataFrame(cols, columns=columns)
 
 
 # ---------------------------------------------------------------------- chunk files
 def _chunk_path(chunk_dir: Path, i: int) -> Path:
-    return chunk_dir / f"chunk-{i:05d}.csv"
+    return chunk_dir / f"chunk-{i:05d}.npz"
 
 
-def _write_text_atomic(text: str, path: Path) -> None:
+def _write_bytes_atomic(data: bytes, path: Path) -> None:
     # A kill mid-write leaves only the temporary file, never a truncated chunk.
     tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(text)
+    tmp.write_bytes(data)
     os.replace(tmp, path)
 
 
 def read_table(path) -> pd.DataFrame:
-    """Read a table written by this module, with metrics and variables as float64."""
+    """Read a table written by this module (``table.csv``), metrics and variables as float64."""
     return _canonical(pd.read_csv(path))
+
+
+def write_table_csv(table: pd.DataFrame, path) -> None:
+    """Write a table as CSV, every float as its shortest round-trip repr (exact on reading).
+
+    The csv module formats Python floats with repr in C, several times faster than pandas'
+    per-value ``float_format``; written through a temporary file, so never truncated.
+    """
+    path = Path(path)
+    tmp = path.with_name(path.name + ".tmp")
+    columns = [table[c].tolist() for c in table.columns]
+    with open(tmp, "w", newline="") as f:
+        w = csv.writer(f, lineterminator="\n")
+        w.writerow(table.columns)
+        w.writerows(zip(*columns))
+    os.replace(tmp, path)
 
 
 def _canonical(df: pd.DataFrame) -> pd.DataFrame:
@@ -248,10 +293,6 @@ def _canonical(df: pd.DataFrame) -> pd.DataFrame:
         if col != "design" and pd.api.types.is_integer_dtype(df[col]):
             df[col] = df[col].astype(float)
     return df
-
-
-def _table_fingerprint(table: pd.DataFrame) -> tuple:
-    return tuple(table.columns), int(pd.util.hash_pandas_object(table, index=True).sum())
 
 
 def _sha256(data: bytes) -> str:
@@ -277,7 +318,8 @@ def _prepare_chunk_dir(chunk_dir: Path, manifest: dict, restart: bool) -> None:
     """Check (or, with ``restart``, clear) the chunk folder and write the manifest."""
     path = chunk_dir / "manifest.json"
     chunk_dir.mkdir(parents=True, exist_ok=True)
-    ours = sorted(chunk_dir.glob("chunk-*.csv")) + sorted(chunk_dir.glob("chunk-*.csv.tmp"))
+    ours = sorted(chunk_dir.glob("chunk-*.npz")) + sorted(chunk_dir.glob("chunk-*.tmp")) \
+        + sorted(chunk_dir.glob("chunk-*.csv"))
     if restart:
         for p in ours:
             p.unlink()
@@ -289,11 +331,11 @@ def _prepare_chunk_dir(chunk_dir: Path, manifest: dict, restart: bool) -> None:
             raise ChunkMismatchError(
                 f"{chunk_dir} holds chunks of a different study ({', '.join(changed)} changed); "
                 "pass restart=True to discard them, or use another out_dir")
-    elif any(p.suffix == ".csv" for p in ours):
+    elif any(p.suffix in (".npz", ".csv") for p in ours):
         raise ChunkMismatchError(
             f"{chunk_dir} holds chunk files but no manifest.json, so they cannot be checked; "
             "pass restart=True to discard them, or use another out_dir")
-    for p in chunk_dir.glob("chunk-*.csv.tmp"):  # left by a killed run
+    for p in chunk_dir.glob("chunk-*.tmp"):  # left by a killed run
         p.unlink()
     if not path.exists():
         tmp = path.with_name(path.name + ".tmp")
@@ -328,7 +370,7 @@ def _dask_client(client):
 
 
 def _execute(shared: SharedProblem, todo: list, n_jobs: int, client, on_done) -> tuple[str, int]:
-    """Evaluate chunks ``(index, start, X, varied)``, calling ``on_done(index, text)`` as each ends."""
+    """Evaluate chunks ``(index, start, X, varied)``, calling ``on_done(index, data)`` as each ends."""
     if client is not None:
         backend, config = "dask", {"client": client, "scatter": [shared]}
         workers = sum(client.ncores().values())
@@ -342,9 +384,9 @@ def _execute(shared: SharedProblem, todo: list, n_jobs: int, client, on_done) ->
     index = {start: i for i, start, _, _ in todo}
     with joblib.parallel_config(backend=backend, n_jobs=n_jobs, **config):
         parallel = joblib.Parallel(return_as="generator_unordered", batch_size=1)
-        tasks = (joblib.delayed(chunk_csv)(shared, start, X, varied) for _, start, X, varied in todo)
-        for start, text in parallel(tasks):
-            on_done(index[start], text)
+        tasks = (joblib.delayed(chunk_bytes)(shared, start, X, varied) for _, start, X, varied in todo)
+        for start, data in parallel(tasks):
+            on_done(index[start], data)
     return backend, workers
 
 
@@ -409,7 +451,7 @@ def run_grid(problem: DesignProblem, out_dir, method: str = "full", levels=None,
     todo = []
     for i, path in enumerate(paths):
         if path.exists():
-            frames[i] = read_table(path)
+            frames[i] = frame_from_bytes(path.read_bytes())
         else:
             lo, hi = i * chunk_size, (i + 1) * chunk_size
             todo.append((i, lo, X[lo:hi], None if varied is None else varied[lo:hi]))
@@ -417,10 +459,10 @@ def run_grid(problem: DesignProblem, out_dir, method: str = "full", levels=None,
     bar = tqdm(total=n_chunks, initial=skipped, unit="chunk", desc=f"grid ({method}, {n} designs)",
                disable=not progress)
 
-    def on_done(i, text):
-        _write_text_atomic(text, paths[i])
-        # Parsed from the same text as a resumed run reads from disk: identical tables either way.
-        frames[i] = _canonical(pd.read_csv(io.StringIO(text)))
+    def on_done(i, data):
+        _write_bytes_atomic(data, paths[i])
+        # Parsed from the same bytes as a resumed run reads from disk: identical tables either way.
+        frames[i] = frame_from_bytes(data)
         bar.update(1)
 
     t1 = time.perf_counter()
@@ -442,7 +484,6 @@ def run_grid(problem: DesignProblem, out_dir, method: str = "full", levels=None,
                         levels=level_counts(problem, levels), backend=backend, n_jobs=n_jobs,
                         workers=workers, chunk_size=chunk_size, chunks_evaluated=len(todo),
                         chunks_skipped=skipped)
-    result._chunk_files = (_table_fingerprint(result.table), paths)
     t4 = time.perf_counter()
     result.timings.update(setup_s=t1 - t0, evaluate_s=t2 - t1, assemble_s=t4 - t2)
     result.wall_time_s = t4 - t0
@@ -520,7 +561,6 @@ class GridResult:
     best: pd.Series = field(init=False)
     best_feasible: bool = field(init=False)
     non_dominated: pd.DataFrame = field(init=False)
-    _chunk_files: tuple | None = field(default=None, init=False, repr=False)
 
     def __post_init__(self):
         self.table.index = pd.Index(self.table["design"].to_numpy(), name=None)
@@ -604,8 +644,7 @@ class GridResult:
         and ``provenance.json`` into ``out_dir``; returns the folder."""
         out = Path(out_dir)
         out.mkdir(parents=True, exist_ok=True)
-        if not self._table_from_chunks(out / "table.csv"):
-            self.table.to_csv(out / "table.csv", index=False, float_format=FLOAT_FORMAT)
+        write_table_csv(self.table, out / "table.csv")
         self.non_dominated.to_csv(out / "non_dominated.csv", index=False, float_format=FLOAT_FORMAT)
         (out / "best.toml").write_text(self.best_toml)
         write_json(out / "best.json", {
@@ -619,30 +658,6 @@ class GridResult:
                                "chunk_size": self.chunk_size, "chunks_evaluated": self.chunks_evaluated,
                                "chunks_skipped": self.chunks_skipped, "timings_s": self.timings})
         return out
-
-
-    def _table_from_chunks(self, path: Path) -> bool:
-        """Write ``table.csv`` by joining the chunk files, if the table is still what they hold.
-
-        The chunks already hold the formatted text, so joining them costs file copies instead of
-        formatting every float again in this one process.
-        """
-        if self._chunk_files is None:
-            return False
-        fingerprint, paths = self._chunk_files
-        if not all(p.exists() for p in paths) or _table_fingerprint(self.table) != fingerprint:
-            return False
-        texts = [p.read_text() for p in paths]
-        header = texts[0].split("\n", 1)[0]
-        if any(t.split("\n", 1)[0] != header for t in texts):
-            return False
-        tmp = path.with_name(path.name + ".tmp")
-        with open(tmp, "w") as f:
-            f.write(texts[0])
-            for t in texts[1:]:
-                f.write(t.split("\n", 1)[1])
-        os.replace(tmp, path)
-        return True
 
 
 def _plain_row(row: pd.Series) -> dict:

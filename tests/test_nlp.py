@@ -233,7 +233,7 @@ def test_default_problem_multistart_in_processes_beats_grid(problem):
     levels = [[0.0, 0.5, 1.0] if name in SUBSET6 else [1 / 3, 2 / 3] for name in problem.names]
     _, ev = _grid(problem, levels)
     grid_best = ev[ev["feasible"]]["objective"].min()
-    res = optimise(problem, n_starts=8, seed=0, n_jobs=2)
+    res = optimise(problem, n_starts=8, seed=0, n_jobs=2, workers="processes")
     assert res.success, res.message
     assert res.objective <= grid_best
     assert min(res.margins.values()) >= -FEASIBILITY_TOL
@@ -242,11 +242,18 @@ def test_default_problem_multistart_in_processes_beats_grid(problem):
     assert (res.history["objective"] - res.objective).abs().max() < 1e-4   # one optimum from all starts
 
 
-def test_parallel_starts_equal_serial(seat_problem):
+@pytest.mark.parametrize("workers", ["threads", "processes"])
+def test_parallel_starts_equal_serial(seat_problem, workers):
+    """Threads share one symbolic NLP (an nlpsol each), processes build their own: both give
+    the serial run's iterates, start by start."""
     serial = optimise(seat_problem, n_starts=3, seed=2)
-    parallel = optimise(seat_problem, n_starts=3, seed=2, n_jobs=2)
+    parallel = optimise(seat_problem, n_starts=3, seed=2, n_jobs=2, workers=workers)
     np.testing.assert_allclose(parallel.history["objective"], serial.history["objective"], rtol=1e-10)
     assert list(parallel.history["status"]) == list(serial.history["status"])
+    assert list(parallel.history["iterations"]) == list(serial.history["iterations"])
+    assert parallel.info["workers"] == workers
+    if workers == "threads":
+        assert parallel.history["pid"].nunique() == 1
 
 
 def test_given_starts_are_used(seat_problem):
@@ -293,8 +300,9 @@ def test_iteration_limit_is_reported(seat_problem):
     assert (res.history["iterations"] <= 1).all()
 
 
-def test_casadi_errors_become_a_status(seat_problem):
-    res = optimise(seat_problem, n_starts=1, ipopt_options={"ipopt.no_such_option": 1})
+@pytest.mark.parametrize("n_jobs", [1, 2])
+def test_casadi_errors_become_a_status(seat_problem, n_jobs):
+    res = optimise(seat_problem, n_starts=2, n_jobs=n_jobs, ipopt_options={"ipopt.no_such_option": 1})
     assert not res.success
     assert res.status.startswith("solver failed")
     assert "solver failed" in res.message and "no_such_option" in res.message
@@ -302,7 +310,8 @@ def test_casadi_errors_become_a_status(seat_problem):
 
 def test_bad_arguments_raise(seat_problem):
     for kwargs in ({"n_starts": 0}, {"n_jobs": 0}, {"max_iter": -1}, {"tol": 0.0}, {"n_starts": True},
-                   {"formulation": "exact"}, {"linear_solver": "no_such_solver"}, {"derivatives": "fd"}):
+                   {"formulation": "exact"}, {"linear_solver": "no_such_solver"}, {"derivatives": "fd"},
+                   {"workers": "gpus"}):
         with pytest.raises(ParameterError):
             optimise(seat_problem, **kwargs)
 

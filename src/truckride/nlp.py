@@ -91,6 +91,8 @@ UPPER_BOUNDS = {
 #: spans 0.3 %); from a start that breaks the bound, a slack pushed 1 % inside is out of the
 #: constraint's reach and IPOPT stopped at "local infeasibility" where SLSQP found the optimum.
 BOUND_IPOPT_OPTIONS = {"ipopt.slack_bound_push": 1e-4, "ipopt.slack_bound_frac": 1e-4}
+#: How ``optimise`` runs starts in parallel.
+WORKERS = ("threads", "processes")
 #: IPOPT return statuses that mean convergence.
 CONVERGED = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
 #: IPOPT return statuses that mean it could not run at all (bad options, internal errors).
@@ -661,15 +663,104 @@ def _solver_for(problem: DesignProblem, settings: dict):
     return nlp, solver, time.perf_counter() - t0
 
 
+_THREAD_SOLVERS: dict[tuple[str, int], Any] = {}
+
+
+def _thread_solvers(problem: DesignProblem, settings: dict, n: int) -> tuple[list, float]:
+    """``n`` nlpsol instances of one RideNLP, one per thread, built (once per process) in the
+    calling thread; and the build time (0 when all were cached).
+
+    An nlpsol keeps its work arrays with it, so threads never share one; the symbolic RideNLP
+    they are built from is shared.
+    """
+    t0 = time.perf_counter()
+    key = _problem_key(problem, settings)
+    nlp, first, _ = _solver_for(problem, settings)
+    solvers = [first]
+    for slot in range(1, n):
+        if (key, slot) not in _THREAD_SOLVERS:
+            if len(_THREAD_SOLVERS) >= _CACHE_SIZE * 4:
+                _THREAD_SOLVERS.clear()
+            _THREAD_SOLVERS[(key, slot)] = nlp.solver(settings["max_iter"], settings["tol"],
+                                                      settings["ipopt_options"])
+        solvers.append(_THREAD_SOLVERS[(key, slot)])
+    return solvers, time.perf_counter() - t0
+
+
+def _solve_starts_threaded(problem: DesignProblem, U0: np.ndarray, settings: dict, n_threads: int) -> list:
+    """Every start on ``n_threads`` threads of this process, each pulling the next start.
+
+    CasADi releases the GIL while an nlpsol runs (measured: ``studies/optimise_casadi.py``),
+    so the threads solve in parallel without worker processes to start or problems to pickle.
+    """
+    import threading
+
+    n_threads = max(1, min(n_threads, len(U0)))
+    t0 = time.perf_counter()
+    try:
+        solvers, build = _thread_solvers(problem, settings, n_threads)
+    except RuntimeError as exc:
+        return [_failed_start(u0, exc, time.perf_counter() - t0) for u0 in U0]
+    runs: list = [None] * len(U0)
+    lock = threading.Lock()
+    todo = iter(range(len(U0)))
+
+    def worker(solver):
+        while True:
+            with lock:
+                i = next(todo, None)
+            if i is None:
+                return
+            runs[i] = _run_solver(solver, U0[i], time.perf_counter())
+            runs[i]["build_time_s"] = 0.0
+
+    threads = [threading.Thread(target=worker, args=(sv,), daemon=True) for sv in solvers]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    first = min(range(len(runs)), key=lambda i: (runs[i]["thread_start_s"], i))
+    runs[first]["build_time_s"] = build
+    return runs
+
+
+def _failed_start(u0, exc, elapsed) -> dict:
+    out = _empty_run(u0)
+    out.update(status="solver failed", error=f"solver failed: {_casadi_error(exc)}", time_s=elapsed)
+    return out
+
+
+def _empty_run(u0) -> dict:
+    return {"u": np.asarray(u0, dtype=float), "status": "", "iterations": 0, "nlp_objective": math.nan,
+            "error": None, "pid": os.getpid(), "build_time_s": math.nan,
+            "n_f": 0, "n_g": 0, "n_grad_f": 0, "n_jac_g": 0}
+
+
+def _run_solver(solver, u0, t0: float) -> dict:
+    """One IPOPT run from ``u0``; CasADi errors become a "solver failed: ..." status."""
+    out = _empty_run(u0)
+    out["thread_start_s"] = t0
+    try:
+        t1 = time.perf_counter()
+        sol = solver(x0=u0, lbx=0.0, ubx=1.0, lbg=CONSTRAINT_BACKOFF, ubg=math.inf)
+        stats = solver.stats()
+        out.update(u=np.asarray(sol["x"]).ravel(), status=str(stats.get("return_status", "unknown")),
+                   iterations=int(stats.get("iter_count", 0)), nlp_objective=float(sol["f"]),
+                   solve_time_s=time.perf_counter() - t1,
+                   **{f"n_{k}": int(stats.get(f"n_call_nlp_{k}", 0)) for k in ("f", "g", "grad_f", "jac_g")})
+    except RuntimeError as exc:
+        out.update(status="solver failed", error=f"solver failed: {_casadi_error(exc)}")
+    out["time_s"] = time.perf_counter() - t0
+    return out
+
+
 def _solve_start(problem: DesignProblem, u0: np.ndarray, settings: dict) -> dict:
     """Solve from one start (unit-cube coordinates); picklable entry point for worker processes.
 
     CasADi errors become a "solver failed: ..." status instead of an exception.
     """
     t0 = time.perf_counter()
-    out = {"u": np.asarray(u0, dtype=float), "status": "", "iterations": 0, "nlp_objective": math.nan,
-           "error": None, "pid": os.getpid(), "build_time_s": math.nan,
-           "n_f": 0, "n_g": 0, "n_grad_f": 0, "n_jac_g": 0}
+    out = _empty_run(u0)
     try:
         nlp, solver, out["build_time_s"] = _solver_for(problem, settings)
         t1 = time.perf_counter()
@@ -788,7 +879,8 @@ def latin_hypercube_starts(problem: DesignProblem, n: int, seed: int = 0) -> np.
 def optimise(problem: DesignProblem, n_starts: int = 8, starts=None, seed: int = 0, n_jobs: int = 1,
              max_iter: int = 200, tol: float = 1e-8, ipopt_options: dict | None = None,
              formulation: str = "woodbury", linear_solver: str | None = None,
-             derivatives: str | None = None, upper_bounds: dict | None = None) -> NLPResult:
+             derivatives: str | None = None, upper_bounds: dict | None = None,
+             workers: str = "threads") -> NLPResult:
     """Minimise the problem's objective subject to its constraints with IPOPT, multi-start.
 
     Parameters
@@ -803,7 +895,13 @@ def optimise(problem: DesignProblem, n_starts: int = 8, starts=None, seed: int =
     seed : int
         Seed of the Latin hypercube.
     n_jobs : int
-        Worker processes (joblib, loky); each builds its own solver once.
+        Starts run at once (-1: one per core).
+    workers : {"threads", "processes"}
+        With ``n_jobs > 1``: "threads" (default) runs the starts on threads of this process,
+        one nlpsol each from one symbolic build (CasADi releases the GIL while IPOPT runs);
+        "processes" on joblib's loky worker processes, each building its own solver once and
+        keeping it for later calls. Threads start in no time and pickle nothing: measured in
+        ``studies/optimise_casadi.py``.
     max_iter, tol : int, float
         IPOPT iteration limit and tolerance.
     ipopt_options : dict, optional
@@ -842,6 +940,10 @@ def optimise(problem: DesignProblem, n_starts: int = 8, starts=None, seed: int =
                                                "tol": "must be a finite number > 0"}[name])
     _resolve_options(formulation, linear_solver, derivatives)
     upper_bounds = check_upper_bounds(upper_bounds)
+    if workers not in WORKERS:
+        raise unknown_name_error("workers", workers, WORKERS)
+    if n_jobs == -1:
+        n_jobs = os.cpu_count() or 1
     if not problem.fast:
         RideNLP(problem, formulation, linear_solver, derivatives)     # raises the clear ParameterError
     if starts is None:
@@ -862,6 +964,8 @@ def optimise(problem: DesignProblem, n_starts: int = 8, starts=None, seed: int =
     t_solve = time.perf_counter()
     if n_jobs == 1:
         runs = [_solve_start(problem, u0, settings) for u0 in U0]
+    elif workers == "threads":
+        runs = _solve_starts_threaded(problem, U0, settings, n_jobs)
     else:
         from joblib import Parallel, delayed
         runs = Parallel(n_jobs=n_jobs, backend="loky")(delayed(_solve_start)(problem, u0, settings) for u0 in U0)
@@ -915,7 +1019,7 @@ def optimise(problem: DesignProblem, n_starts: int = 8, starts=None, seed: int =
         load = os.getloadavg()
     except OSError:
         load = None
-    info = {"n_starts": len(history), "n_jobs": n_jobs, "seed": seed, "max_iter": max_iter, "tol": tol,
+    info = {"n_starts": len(history), "n_jobs": n_jobs, "workers": workers if n_jobs > 1 else "none", "seed": seed, "max_iter": max_iter, "tol": tol,
             "formulation": formulation, "linear_solver": linear_solver, "derivatives": derivatives,
             "ipopt_options": settings["ipopt_options"], "upper_bounds": upper_bounds,
             "build_time_s": build_time, "solve_wall_time_s": solve_wall, "best_start": best,

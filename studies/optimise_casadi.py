@@ -15,9 +15,16 @@ Usage::
     python studies/optimise_casadi.py            # default problem: 12 variables, 3 scenarios
     python studies/optimise_casadi.py --quick    # 3 variables, small DE and grid (seconds)
 
+The multi-start NLP is timed with each way of running its starts in parallel, cold (caches
+and worker processes gone, so start-up counts) and warm: sequential in this process, threads
+of this process (CasADi releases the GIL while IPOPT runs; measured here by a pure-Python
+thread that keeps running during an nlpsol call) and loky worker processes (persistent: a
+second call reuses them and their built solvers).
+
 Writes ``comparison.md``, ``comparison.csv``, ``parameters.csv``, ``aw.csv``, ``margins.csv``,
-``provenance.json`` and the NLP result (``nlp/``) into ``--out``
-(default ``results/optimise_casadi``).
+``designs.csv`` (the best design of every method, variable by variable, so each can be
+re-checked), ``multistart.csv``, ``provenance.json`` and the NLP result (``nlp/``) into
+``--out`` (default ``results/optimise_casadi``; ``--quick``: ``results/_scratch/optimise_casadi``).
 """
 from __future__ import annotations
 
@@ -39,6 +46,7 @@ from truckride.report import markdown_table
 
 ROOT = Path(__file__).resolve().parents[1]
 DEFAULT_OUT = ROOT / "results" / "optimise_casadi"
+QUICK_OUT = ROOT / "results" / "_scratch" / "optimise_casadi"
 QUICK_VARIABLES = ("seat.stiffness", "seat.damping", "fifth_wheel.damping")
 
 
@@ -137,6 +145,72 @@ def run_grid(problem: DesignProblem, levels: int | None, n_jobs: int, chunk: int
             "levels": [len(a) for a in axes], "metrics": problem.evaluate(X[i])}
 
 
+# --------------------------------------------------------------------------- multi-start drivers
+def gil_released_fraction(problem: DesignProblem, seconds: float = 1.0) -> float:
+    """How fast a pure-Python thread runs while an nlpsol call runs, relative to alone.
+
+    Near 0: the call holds the GIL throughout (threads could not overlap starts); near 1 on
+    an idle second core: the GIL is released. Other load on the machine lowers both rates.
+    """
+    import threading
+
+    from truckride import nlp as nlp_mod
+    settings = {"formulation": "woodbury", "linear_solver": "qr", "derivatives": "analytic",
+                "max_iter": 200, "tol": 1e-8, "ipopt_options": {}, "upper_bounds": {}}
+    _, solver, _ = nlp_mod._solver_for(problem, settings)
+    u0 = np.array([v.to_unit(x) for v, x in zip(problem.variables, problem.baseline())])
+
+    def rate(during):
+        stop, count = threading.Event(), [0]
+
+        def spin():
+            n = 0
+            while not stop.is_set():
+                n += 1
+            count[0] = n
+        th = threading.Thread(target=spin)
+        t0 = time.perf_counter()
+        th.start()
+        during()
+        stop.set()
+        th.join()
+        return count[0] / (time.perf_counter() - t0)
+
+    alone = rate(lambda: time.sleep(seconds))
+    beside = rate(lambda: solver(x0=u0, lbx=0.0, ubx=1.0, lbg=nlp_mod.CONSTRAINT_BACKOFF, ubg=np.inf))
+    return beside / alone
+
+
+def _clear_nlp_caches():
+    from joblib.externals.loky import get_reusable_executor
+
+    from truckride import nlp as nlp_mod
+    nlp_mod._WORKER_CACHE.clear()
+    nlp_mod._THREAD_SOLVERS.clear()
+    get_reusable_executor().shutdown(wait=True)
+
+
+def time_multistart(problem: DesignProblem, n_starts: int, n_jobs: int, seed: int) -> tuple[pd.DataFrame, dict]:
+    """Wall time of ``optimise`` with each driver, cold then warm; and the results by driver."""
+    rows, results = [], {}
+    drivers = [("sequential", "threads", 1)]
+    if n_jobs > 1:
+        drivers += [("threads", "threads", n_jobs), ("processes", "processes", n_jobs)]
+    for driver, workers, jobs in drivers:
+        for state in ("cold", "warm"):
+            if state == "cold":
+                _clear_nlp_caches()
+            res = optimise(problem, n_starts=n_starts, seed=seed, n_jobs=jobs, workers=workers)
+            results[(driver, state)] = res
+            rows.append({"driver": driver, "state": state, "n_jobs": jobs, "wall_time_s": res.wall_time_s,
+                         "solve_wall_time_s": res.info["solve_wall_time_s"],
+                         "build_time_s": float(res.history["build_time_s"].max()),
+                         "sum_start_time_s": float(res.history["time_s"].sum()),
+                         "objective": res.objective, "feasible": bool(res.history.loc[res.info["best_start"], "feasible"]),
+                         "status": res.status, "loadavg": _loadavg()[0] if _loadavg() else None})
+    return pd.DataFrame(rows), results
+
+
 # --------------------------------------------------------------------------- report
 def _locations(metrics: dict) -> list[str]:
     return [k[3:] for k in metrics if k.startswith("aw.") and "@" not in k and k != "aw.components"]
@@ -146,7 +220,8 @@ def main(argv=None) -> dict:
     """Run the study; returns a summary dict (also written to ``--out``)."""
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--quick", action="store_true", help="3 variables, 2 starts, small DE and grid")
-    ap.add_argument("--out", type=Path, default=DEFAULT_OUT, help="output folder")
+    ap.add_argument("--out", type=Path, default=None,
+                    help="output folder (default results/optimise_casadi; --quick: results/_scratch/...)")
     ap.add_argument("--n-starts", type=int, default=None, help="NLP starts (default 8, quick 2)")
     ap.add_argument("--n-jobs", type=int, default=None, help="processes for NLP starts and grid (default 2, quick 1)")
     ap.add_argument("--seed", type=int, default=0, help="seed of the Latin hypercube and of DE")
@@ -161,7 +236,7 @@ def main(argv=None) -> dict:
     popsize = args.de_popsize or (8 if quick else 15)
     maxiter = args.de_maxiter or (15 if quick else 1000)
     grid_levels = args.grid_levels or (5 if quick else None)
-    out = Path(args.out)
+    out = Path(args.out or (QUICK_OUT if quick else DEFAULT_OUT))
     out.mkdir(parents=True, exist_ok=True)
     t_start = time.perf_counter()
     load_start = _loadavg()
@@ -170,8 +245,12 @@ def main(argv=None) -> dict:
     base_x = problem.baseline()
     base = problem.evaluate(base_x)
 
+    gil = gil_released_fraction(problem)
+    _clear_nlp_caches()
     nlp1 = optimise(problem, n_starts=1, seed=args.seed)                     # from the baseline, in-process
-    nlp = optimise(problem, n_starts=n_starts, seed=args.seed, n_jobs=n_jobs)
+    drivers, by_driver = time_multistart(problem, n_starts, n_jobs, args.seed)
+    drivers.to_csv(out / "multistart.csv", index=False)
+    nlp = by_driver[("threads", "cold")] if n_jobs > 1 else by_driver[("sequential", "cold")]
     nlp.save(out / "nlp")
     de = run_de(problem, args.seed, popsize, maxiter)
     grid = run_grid(problem, grid_levels, n_jobs)
@@ -189,7 +268,7 @@ def main(argv=None) -> dict:
             f"from the baseline, 1 process; {int(h1['iterations'].sum())} iterations, "
             f"{int(h1['n_jac_g'].sum())} gradients+Jacobians; {nlp1.status}"),
         row(f"NLP (IPOPT), {n_starts} starts", nlp.metrics, int(h["n_f"].sum()), nlp.wall_time_s,
-            f"baseline + Latin hypercube, {n_jobs} process(es); {int(h['iterations'].sum())} iterations, "
+            f"baseline + Latin hypercube, {n_jobs} thread(s), cold; {int(h['iterations'].sum())} iterations, "
             f"{int(h['n_jac_g'].sum())} gradients+Jacobians; {nlp.status}"),
         row("differential evolution", de["metrics"], de["evaluations"], de["wall_time_s"],
             f"scipy, popsize {popsize}, seed {args.seed}, {de['generations']} generations, 1 process "
@@ -199,6 +278,11 @@ def main(argv=None) -> dict:
             f"{n_jobs} process(es)"),
     ])
     comparison.to_csv(out / "comparison.csv", index=False)
+    designs = pd.DataFrame([{"method": m, **dict(zip(problem.names, map(float, x)))} for m, x in (
+        ("baseline", base_x), ("NLP (IPOPT), 1 start", [nlp1.x[n] for n in problem.names]),
+        (f"NLP (IPOPT), {n_starts} starts", [nlp.x[n] for n in problem.names]),
+        ("differential evolution", de["x"]), ("grid", grid["x"]))])
+    designs.to_csv(out / "designs.csv", index=False, float_format="%.17g")
 
     opt = nlp.metrics
     params = pd.DataFrame({"parameter": problem.names, "lower": problem.lower, "upper": problem.upper,
@@ -221,6 +305,10 @@ def main(argv=None) -> dict:
     nlp_best = comparison.iloc[1:3]["objective_ms2"].min()
     de_obj, de_t = de["metrics"]["objective"], de["wall_time_s"]
     speed1, speedn = de_t / nlp1.wall_time_s, de_t / nlp.wall_time_s
+    best_driver = drivers[drivers["state"] == "cold"].sort_values("wall_time_s").iloc[0]
+    driver_lines = [f"| {r.driver} | {r.state} | {r.n_jobs} | {r.wall_time_s:.2f} | {r.build_time_s:.2f} | "
+                    f"{r.sum_start_time_s:.2f} | {de_t / r.wall_time_s:.1f}x | {r.objective:.6g} | "
+                    f"{r.objective - de['metrics']['objective']:+.2e} |" for r in drivers.itertuples()]
     target = (f"Target (NLP objective <= DE's in >= 10x less wall time): single start "
               f"{'met' if nlp1.objective <= de_obj * (1 + 1e-9) and speed1 >= 10 else 'not met'} "
               f"({speed1:.1f}x faster, objective {nlp1.objective - de_obj:+.2e} m/s^2 vs DE); "
@@ -249,6 +337,23 @@ def main(argv=None) -> dict:
         "on top, counted in the note), designs evaluated for DE and the grid.",
         "",
         target,
+        "",
+        f"## Multi-start drivers ({n_starts} starts)",
+        "",
+        "Wall time of the whole `optimise` call (build, starts, NumPy re-evaluation); cold: solver "
+        "caches cleared and loky workers shut down first, so process start-up and the symbolic build "
+        "count; warm: the same call again. `multistart.csv` has every column.",
+        "",
+        "| driver | state | parallel | wall (s) | build (s) | sum of start times (s) | DE wall / this | "
+        "objective | vs DE |",
+        "|---|---|---:|---:|---:|---:|---:|---:|---:|",
+        *driver_lines,
+        "",
+        f"Fastest cold driver: {best_driver.driver}, {best_driver.wall_time_s:.2f} s = 1/{de_t / best_driver.wall_time_s:.1f} "
+        f"of differential evolution's {de_t:.2f} s (goal 1/10 at an equal or better objective: "
+        f"{'met' if de_t / best_driver.wall_time_s >= 10 and best_driver.objective <= de_obj * (1 + 1e-9) else 'not met'}). "
+        f"GIL: a pure-Python thread ran at {gil:.2f} of its solo rate during an nlpsol call "
+        f"({'released' if gil > 0.2 else 'held'}; near 0 would mean held throughout).",
         "",
         f"NLP: {nlp.message}",
         "",
@@ -282,7 +387,10 @@ def main(argv=None) -> dict:
                "nlp_single_start_wall_time_s": nlp1.wall_time_s, "de_wall_time_s": de_t,
                "grid_wall_time_s": grid["wall_time_s"], "de_evaluations": de["evaluations"],
                "grid_evaluations": grid["evaluations"], "nlp_build_time_s": nlp1.info["build_time_s"],
-               "binding": list(margins.loc[margins["binding"], "constraint"]), "target": target}
+               "binding": list(margins.loc[margins["binding"], "constraint"]), "target": target,
+               "de_x": dict(zip(problem.names, map(float, de["x"]))),
+               "grid_x": dict(zip(problem.names, map(float, grid["x"]))), "nlp_x": nlp.x,
+               "gil_free_fraction": gil, "multistart": drivers.to_dict(orient="records")}
     write_provenance(out, config=problem.to_config(), wall_time_s=wall, study="optimise_casadi",
                      arguments=vars(args) | {"out": str(out)}, loadavg_start=load_start, loadavg_end=load_end,
                      summary=summary)

@@ -27,5 +27,15 @@ def test_quick_study_writes_comparison(tmp_path):
     assert "seat" in set(aw["location"]) and aw["optimum_comfort"].notna().all()
     text = (tmp_path / "comparison.md").read_text()
     assert "differential evolution" in text and "Target" in text and "Binding at the optimum" in text
+    # The best design of every method is saved and re-evaluates to the reported objective.
+    designs = pd.read_csv(tmp_path / "designs.csv").set_index("method")
+    study = _load()
+    problem = study.build_problem(True)
+    for method in ("differential evolution", "grid", "NLP (IPOPT), 2 starts"):
+        x = designs.loc[method, problem.names].to_numpy(dtype=float)
+        reported = comp.loc[comp["method"] == method, "objective_ms2"].iloc[0]
+        assert problem.evaluate(x)["objective"] == reported
+    drivers = pd.read_csv(tmp_path / "multistart.csv")
+    assert set(drivers["state"]) == {"cold", "warm"} and (drivers["wall_time_s"] > 0).all()
     prov = json.loads((tmp_path / "provenance.json").read_text())
     assert prov["study"] == "optimise_casadi" and prov["arguments"]["quick"] is True

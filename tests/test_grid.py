@@ -263,6 +263,15 @@ def test_table_csv_round_trips_exactly_with_text_columns(problem, tmp_path):
     assert read_table(tmp_path / "changed" / "table.csv")["objective"].iloc[0] == -1.0
 
 
+def test_large_tables_are_saved_as_npz(full, tmp_path, monkeypatch):
+    import truckride.grid as grid_mod
+    monkeypatch.setattr(grid_mod, "CSV_MAX_DESIGNS", 10)
+    full.save(tmp_path)
+    assert not (tmp_path / "table.csv").exists()
+    back = read_table(tmp_path / "table.npz")
+    pd.testing.assert_frame_equal(back, full.table.reset_index(drop=True), check_exact=True)
+
+
 def test_old_csv_chunks_need_restart(problem, tmp_path):
     """A chunk folder of the earlier CSV format is not mixed with binary chunks."""
     chunks = tmp_path / "chunks"
@@ -272,3 +281,41 @@ def test_old_csv_chunks_need_restart(problem, tmp_path):
         run_grid(problem, tmp_path, progress=False)
     res = run_grid(problem, tmp_path, progress=False, restart=True)
     assert res.chunks_evaluated > 0 and not list(chunks.glob("*.csv"))
+
+
+def test_dask_worker_killed_mid_grid_gives_the_uninterrupted_table(problem, tmp_path):
+    """SIGKILL one of two dask workers while the grid runs: the scheduler reruns its tasks
+    elsewhere (the nanny restarts it), finished chunks stay on disk, and the table equals an
+    uninterrupted sequential run bit for bit."""
+    distributed = pytest.importorskip("distributed")
+    import threading
+
+    levels = {"seat.damping": 6}                    # 54 designs, one per chunk
+    clean = run_grid(problem, tmp_path / "clean", levels=levels, chunk_size=1, progress=False)
+    out = tmp_path / "dask"
+    chunks = out / "chunks"
+    killed = {}
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                  dashboard_address=None) as cluster, distributed.Client(cluster) as client:
+        client.run(lambda: problem.evaluate_batch(problem.baseline()[None]))  # warm: compile, import
+        pids = client.run(os.getpid)
+
+        def kill_one():
+            deadline = time.monotonic() + 120
+            while len(list(chunks.glob("chunk-*.npz"))) < 3 and time.monotonic() < deadline:
+                time.sleep(0.005)
+            address, pid = sorted(pids.items())[0]
+            killed["done_before"] = len(list(chunks.glob("chunk-*.npz")))
+            os.kill(pid, signal.SIGKILL)
+            killed["pid"] = pid
+
+        watcher = threading.Thread(target=kill_one)
+        watcher.start()
+        res = run_grid(problem, out, levels=levels, client=client, chunk_size=1, progress=False)
+        watcher.join()
+        new_pids = set(client.run(os.getpid).values())
+    n = len(clean.table)
+    assert "pid" in killed and killed["pid"] not in new_pids           # the worker did die
+    assert 3 <= killed["done_before"] < n, killed                       # mid-grid
+    assert res.chunks_evaluated == n
+    pd.testing.assert_frame_equal(res.table, clean.table, check_exact=True)

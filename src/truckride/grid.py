@@ -60,6 +60,9 @@ CHUNK_SECONDS = 1.5
 MIN_CHUNKS = 16
 #: Refuse grids that would not fit comfortably in memory.
 MAX_DESIGNS = 5_000_000
+#: Larger tables are saved as ``table.npz`` (exact, about 1 kB per design) instead of
+#: ``table.csv``: a CSV of a million designs x 100 columns is 2 GB and minutes of formatting.
+CSV_MAX_DESIGNS = 200_000
 #: 2: chunks as .npz (format 1 wrote CSV chunks; such folders need restart=True).
 MANIFEST_FORMAT = 2
 
@@ -266,7 +269,11 @@ def _write_bytes_atomic(data: bytes, path: Path) -> None:
 
 
 def read_table(path) -> pd.DataFrame:
-    """Read a table written by this module (``table.csv``), metrics and variables as float64."""
+    """Read a table written by this module (``table.csv`` or ``table.npz``), metrics and
+    variables as float64."""
+    path = Path(path)
+    if path.suffix == ".npz":
+        return frame_from_bytes(path.read_bytes())
     return _canonical(pd.read_csv(path))
 
 
@@ -640,11 +647,15 @@ class GridResult:
         return "\n".join(lines)
 
     def save(self, out_dir) -> Path:
-        """Write ``table.csv``, ``best.toml``, ``best.json``, ``non_dominated.csv``, ``summary.md``
-        and ``provenance.json`` into ``out_dir``; returns the folder."""
+        """Write ``table.csv`` (``table.npz`` above ``CSV_MAX_DESIGNS`` designs), ``best.toml``,
+        ``best.json``, ``non_dominated.csv``, ``summary.md`` and ``provenance.json`` into
+        ``out_dir``; returns the folder. :func:`read_table` reads either table."""
         out = Path(out_dir)
         out.mkdir(parents=True, exist_ok=True)
-        write_table_csv(self.table, out / "table.csv")
+        if self.n_designs <= CSV_MAX_DESIGNS:
+            write_table_csv(self.table, out / "table.csv")
+        else:
+            _write_bytes_atomic(frame_bytes(self.table), out / "table.npz")
         self.non_dominated.to_csv(out / "non_dominated.csv", index=False, float_format=FLOAT_FORMAT)
         (out / "best.toml").write_text(self.best_toml)
         write_json(out / "best.json", {

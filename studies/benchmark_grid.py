@@ -4,8 +4,14 @@ How many designs x scenarios per second does ``run_grid`` evaluate, and how much
 second worker add? The same grid (the Spivey study's six variables at five levels: 15,625
 designs on its three default scenarios) runs with ``n_jobs=1`` (in this process) and
 ``n_jobs=2`` (loky workers, started beforehand), alternating, ``--repeats`` times each.
-Targets: >= 2,000 designs x scenarios per second per core, and >= 1.7 times the one-worker
+Targets: >= 20,000 designs x scenarios per second per core, and >= 1.8 times the one-worker
 rate with two.
+
+``--dask`` adds a dask.distributed LocalCluster of two single-threaded worker processes to
+the alternation (target: within 15 % of loky's two-worker rate, and the same table bit for
+bit as loky with one and two workers), then runs a 10^6-design grid (the six variables at
+10 levels) on it and projects, from the measured rate per core, the time of the 12-variable
+5-level grid (5^12 = 2.4e8 designs) on 64 cores. ``docs/cluster.md`` explains cluster runs.
 
 BLAS is limited to one thread (set before NumPy loads) so that one worker is one core.
 Other processes on the machine depress the numbers: every run records the load average
@@ -13,7 +19,8 @@ and the cores other processes kept busy, and the summary uses each configuration
 run. Work per CPU second (main process and workers) shows the parallel overhead whatever the
 load.
 
-Writes ``results/benchmarks/grid.md`` and ``grid.csv``. ``--quick``: 3 levels, one repeat.
+Writes ``results/benchmarks/grid.md`` and ``grid.csv``. ``--quick``: 3 levels, one repeat, a
+4,096-design "large" grid, written under ``results/_scratch/benchmarks``.
 """
 from __future__ import annotations
 
@@ -41,8 +48,11 @@ ROOT = Path(__file__).resolve().parent.parent
 VARIABLES = ("seat.stiffness", "seat.damping",
              "cab.front_mount.stiffness", "cab.rear_mount.stiffness",
              "fifth_wheel.stiffness", "fifth_wheel.damping")
-TARGET_PER_CORE = 2000.0
-TARGET_SPEEDUP = 1.7
+TARGET_PER_CORE = 20000.0
+TARGET_SPEEDUP = 1.8
+TARGET_DASK = 0.85
+#: The grid a user would run: 12 variables at 5 levels, on 64 cores.
+PROJECTED_DESIGNS, PROJECTED_CORES = 5 ** 12, 64
 
 
 def _shutdown_workers():
@@ -78,11 +88,11 @@ def _cpu_snapshot() -> tuple[int, int]:
     return busy, mine
 
 
-def _run(problem, levels, n_jobs, out, label):
+def _run(problem, levels, n_jobs, out, label, client=None):
     load0 = os.getloadavg()
     cpu0 = _cpu_snapshot()
     t0 = time.perf_counter()
-    res = run_grid(problem, out, levels=levels, n_jobs=n_jobs, progress=False, restart=True)
+    res = run_grid(problem, out, levels=levels, n_jobs=n_jobs, client=client, progress=False, restart=True)
     wall = time.perf_counter() - t0
     cpu1 = _cpu_snapshot()
     load1 = os.getloadavg()
@@ -91,53 +101,134 @@ def _run(problem, levels, n_jobs, out, label):
     cpu_s = (cpu1[1] - cpu0[1]) / hz
     others = max(0.0, ((cpu1[0] - cpu0[0]) - (cpu1[1] - cpu0[1])) / hz / wall)
     work = res.n_designs * len(problem.scenarios)
-    row = {"run": label, "n_jobs": n_jobs, "designs": res.n_designs, "scenarios": len(problem.scenarios),
+    row = {"run": label, "n_jobs": n_jobs, "backend": res.backend, "designs": res.n_designs, "scenarios": len(problem.scenarios),
            "chunks": res.chunks_evaluated, "chunk_size": res.chunk_size,
            "wall_s": wall, "evaluate_s": res.timings["evaluate_s"], "cpu_s": cpu_s,
            "rate": work / wall, "rate_evaluate": work / res.timings["evaluate_s"],
            "rate_per_cpu_s": work / cpu_s if cpu_s > 0 else float("nan"),
-           "other_cores_busy": others, "load1_before": load0[0], "load1_after": load1[0]}
-    print(f"{label:>10} n_jobs={n_jobs}: {row['rate']:8.0f} designs x scenarios/s "
+           "other_cores_busy": others, "load1_before": load0[0], "load1_after": load1[0],
+           **{f"{k}": v for k, v in res.timings.items()}}
+    print(f"{label:>10} {res.backend} x{res.workers}: {row['rate']:8.0f} designs x scenarios/s "
           f"(evaluation phase {row['rate_evaluate']:.0f}/s, {row['rate_per_cpu_s']:.0f} per CPU second); "
           f"other processes kept {others:.2f} cores busy; load {load0[0]:.2f} -> {load1[0]:.2f}", flush=True)
     return row, res.table
+
+
+class _cluster:
+    """A 2-worker dask LocalCluster and its Client (or None when not asked for)."""
+
+    def __init__(self, wanted: bool):
+        self.wanted = wanted
+        self.cluster = self.client = None
+
+    def __enter__(self):
+        if not self.wanted:
+            return None
+        import distributed
+        self.cluster = distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                                dashboard_address=None)
+        self.client = distributed.Client(self.cluster)
+        return self.client
+
+    def __exit__(self, *exc):
+        if self.client is not None:
+            self.client.close()
+            self.cluster.close()
+
+
+def _worker_rss_mb(client) -> dict:
+    import resource
+
+    def peak():
+        return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    return client.run(peak)
+
+
+def _large_run(problem, client, out, levels: int) -> dict:
+    """A levels^6 grid on the cluster: rate, memory, and the chunk files it leaves."""
+    import resource
+    row, res_table = _run(problem, levels, 2, out, "large", client)
+    chunks = list((out / "chunks").glob("chunk-*.npz"))
+    row.update(worker_peak_rss_mb=max(_worker_rss_mb(client).values()),
+               main_peak_rss_mb=resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
+               chunk_files=len(chunks), chunk_mb=sum(p.stat().st_size for p in chunks) / 2**20,
+               table_file="table.npz" if (out / "table.npz").exists() else "table.csv")
+    return row
+
+
+def _dask_lines(warm, best, large) -> list[str]:
+    dask = warm[warm["backend"] == "dask"]
+    out = ["", "## dask.distributed", ""]
+    if len(dask):
+        ratio = dask["rate"].max() / best[2]
+        out.append(f"- LocalCluster, 2 single-threaded worker processes: {dask['rate'].max():.0f} designs x "
+                   f"scenarios / s at best, {ratio:.2f} of loky's two-worker rate (target >= {TARGET_DASK}: "
+                   f"{'met' if ratio >= TARGET_DASK else 'NOT met'}).")
+    if large is not None:
+        per_core = large["rate"] / 2
+        work = PROJECTED_DESIGNS * large["scenarios"]
+        hours = work / (PROJECTED_CORES * per_core) / 3600
+        out += [
+            f"- Large grid: {large['designs']:,} designs x {large['scenarios']} scenarios on the LocalCluster in "
+            f"{large['wall_s']:.1f} s ({large['rate']:.0f} designs x scenarios / s, {per_core:.0f} per core; "
+            f"evaluation phase {large['rate_evaluate']:.0f} / s), {large['chunks']} chunks of {large['chunk_size']} "
+            f"designs, {large['chunk_mb']:.0f} MiB of chunk files; time in set-up {large['setup_s']:.1f} s, "
+            f"evaluation {large['evaluate_s']:.1f} s, assembly {large['assemble_s']:.1f} s, saving "
+            f"{large['save_s']:.1f} s; peak memory {large['worker_peak_rss_mb']:.0f} MiB "
+            f"per worker and {large['main_peak_rss_mb']:.0f} MiB in the main process (which holds the whole "
+            f"table); saved as {large['table_file']}. Other processes kept {large['other_cores_busy']:.2f} "
+            "cores busy meanwhile.",
+            f"- Projection: {PROJECTED_DESIGNS:.2e} designs (12 variables x 5 levels) x {large['scenarios']} scenarios "
+            f"on {PROJECTED_CORES} cores at this per-core rate: {hours:.2f} h ({hours * 60:.0f} min), in sub-grids of "
+            "at most 5e6 designs (see docs/cluster.md).",
+        ]
+    return out
 
 
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="3 levels (729 designs), one repeat")
     parser.add_argument("--repeats", type=int, default=3, help="runs per configuration")
-    parser.add_argument("--out", type=Path, default=ROOT / "results" / "benchmarks")
+    parser.add_argument("--dask", action="store_true",
+                        help="also a 2-worker dask LocalCluster, and a 10^6-design grid on it")
+    parser.add_argument("--out", type=Path, default=None,
+                        help="output folder (default results/benchmarks; --quick: results/_scratch/benchmarks)")
     args = parser.parse_args(argv)
+    args.out = args.out or ROOT / "results" / ("_scratch/benchmarks" if args.quick else "benchmarks")
     levels = 3 if args.quick else 5
     repeats = 1 if args.quick else args.repeats
     problem = DesignProblem(variables=default_variables(Vehicle.reference(), VARIABLES),
                             scenarios=list(DEFAULT_SCENARIOS))
 
-    rows, tables = [], {}
-    with tempfile.TemporaryDirectory(prefix="benchmark_grid-") as tmp:
+    rows, tables, large = [], {}, None
+    with tempfile.TemporaryDirectory(prefix="benchmark_grid-") as tmp, _cluster(args.dask) as client:
         tmp = Path(tmp)
         # Start-up: the first two-worker run spawns the processes and imports the package there.
         _shutdown_workers()
         row, _ = _run(problem, levels, 2, tmp / "cold", "cold-start")
         rows.append(row)
+        configs = [(1, None), (2, None)] + ([(2, client)] if client is not None else [])
         for rep in range(repeats):
-            for n_jobs in (1, 2):
-                row, table = _run(problem, levels, n_jobs, tmp / f"{n_jobs}-{rep}", f"repeat {rep + 1}")
+            for n_jobs, cl in configs:
+                key = "dask" if cl is not None else n_jobs
+                row, table = _run(problem, levels, n_jobs, tmp / f"{key}-{rep}", f"repeat {rep + 1}", cl)
                 rows.append(row)
-                tables.setdefault(n_jobs, table)
-    identical = tables[1].equals(tables[2])
+                tables.setdefault(key, table)
+        if client is not None:
+            large = _large_run(problem, client, tmp / "large", 4 if args.quick else 10)
+    identical = all(tables[1].equals(t) for t in tables.values())
 
     df = pd.DataFrame(rows)
     warm = df[df["run"] != "cold-start"]
-    best = warm.groupby("n_jobs")["rate"].max()
-    best_eval = warm.groupby("n_jobs")["rate_evaluate"].max()
-    best_cpu = warm.groupby("n_jobs")["rate_per_cpu_s"].max()
+    loky = warm[warm["backend"] != "dask"]
+    best = loky.groupby("n_jobs")["rate"].max()
+    best_eval = loky.groupby("n_jobs")["rate_evaluate"].max()
+    best_cpu = loky.groupby("n_jobs")["rate_per_cpu_s"].max()
     efficiency = best_cpu[2] / best_cpu[1]
     speedup = best[2] / best[1]
     per_core = {n: best[n] / n for n in (1, 2)}
     cold = df[df["run"] == "cold-start"].iloc[0]
-    startup = cold["wall_s"] - warm[warm["n_jobs"] == 2]["wall_s"].min()
+    startup = cold["wall_s"] - loky[loky["n_jobs"] == 2]["wall_s"].min()
 
     args.out.mkdir(parents=True, exist_ok=True)
     df.to_csv(args.out / "grid.csv", index=False, float_format="%.6g")
@@ -152,7 +243,7 @@ def main(argv=None) -> int:
         "BLAS limited to one thread per process.", "",
         f"Grid: full factorial of {len(VARIABLES)} variables x {levels} levels = {int(cold['designs'])} designs "
         f"x {int(cold['scenarios'])} scenarios, chunks of {int(cold['chunk_size'])} designs. "
-        "Rate = designs x scenarios / wall time of the whole `run_grid` call (evaluation, checkpoint CSVs, "
+        "Rate = designs x scenarios / wall time of the whole `run_grid` call (evaluation, checkpoint files, "
         "assembly, saving); the evaluation-phase rate leaves out assembly and saving. "
         f"Each configuration ran {repeats} time(s), alternating; the fastest run counts.", "",
         "| workers | rate (designs x scenarios / s) | per core | evaluation phase only | per CPU second |",
@@ -171,7 +262,8 @@ def main(argv=None) -> int:
         f"at most {2 * efficiency:.2f}x (an upper bound from CPU time, not a measurement).",
         f"- Worker start-up (first two-worker run minus the fastest warm one): {startup:.1f} s; "
         "loky keeps the workers for later runs.",
-        f"- Tables of the one- and two-worker runs identical: {'yes' if identical else 'NO'}.",
+        f"- Tables of {', '.join(map(str, tables))} identical bit for bit: {'yes' if identical else 'NO'} "
+        "(1, 2: loky workers; dask: the LocalCluster).",
         f"- Machine load: other processes kept {warm['other_cores_busy'].min():.2f} to "
         f"{warm['other_cores_busy'].max():.2f} of the {os.cpu_count()} cores busy during the runs "
         "(from /proc/stat less this run's own CPU time); 1-minute load average "
@@ -182,9 +274,11 @@ def main(argv=None) -> int:
         "|---|---:|---:|---:|---:|---:|---:|---:|",
     ]
     for _, r in df.iterrows():
-        lines.append(f"| {r['run']} | {r['n_jobs']} | {r['wall_s']:.2f} | {r['rate']:.0f} | "
+        lines.append(f"| {r['run']} | {r['backend']} x{r['n_jobs']} | {r['wall_s']:.2f} | {r['rate']:.0f} | "
                      f"{r['rate_per_cpu_s']:.0f} | {r['other_cores_busy']:.2f} | "
                      f"{r['load1_before']:.2f} | {r['load1_after']:.2f} |")
+    if client is not None or large is not None:
+        lines += _dask_lines(warm, best, large)
     (args.out / "grid.md").write_text("\n".join(lines) + "\n")
     write_json(args.out / "grid.provenance.json", provenance({"benchmark": "grid", "argv": argv}))
     print("\n".join(lines))

@@ -51,9 +51,9 @@ METHODS = ("full", "oat")
 FLOAT_FORMAT = "%.17g"
 #: Quantities the non-dominated set is taken over (all minimised).
 NON_DOMINATED_COLUMNS = ("objective", "fifth_wheel_stroke", "aw.components", "dlc_max")
-#: Designs x scenarios one core evaluates per second (measured, results/benchmarks/grid.md);
-#: only sizes the default chunks, so it need not be exact.
-NOMINAL_RATE = 4000.0
+#: Designs x scenarios one core evaluates per second, about the compiled kernel's rate on a
+#: quiet core (results/benchmarks/grid.md); only sizes the default chunks, so it need not be exact.
+NOMINAL_RATE = 20000.0
 #: Work per default chunk: long enough that dispatch costs little, short enough to checkpoint often.
 CHUNK_SECONDS = 1.5
 #: Small grids are still split into this many chunks so that every worker gets some.

@@ -191,6 +191,8 @@ def main(argv=None) -> int:
     parser.add_argument("--repeats", type=int, default=3, help="runs per configuration")
     parser.add_argument("--dask", action="store_true",
                         help="also a 2-worker dask LocalCluster, and a 10^6-design grid on it")
+    parser.add_argument("--large-levels", type=int, default=None,
+                        help="levels of the large --dask grid (default 10: 10^6 designs; --quick 4)")
     parser.add_argument("--out", type=Path, default=None,
                         help="output folder (default results/benchmarks; --quick: results/_scratch/benchmarks)")
     args = parser.parse_args(argv)
@@ -215,7 +217,7 @@ def main(argv=None) -> int:
                 rows.append(row)
                 tables.setdefault(key, table)
         if client is not None:
-            large = _large_run(problem, client, tmp / "large", 4 if args.quick else 10)
+            large = _large_run(problem, client, tmp / "large", args.large_levels or (4 if args.quick else 10))
     identical = all(tables[1].equals(t) for t in tables.values())
 
     df = pd.DataFrame(rows)

@@ -18,7 +18,9 @@ Matrix Computations, sec. 2.1.4) gives exactly
     X = X0 - Z0^-1 D (I + Delta D^T Z0^-1 D)^-1 Delta D^T X0,
 
 so after one factorisation of Z0 per frequency each design costs an r x r solve per
-frequency (r <= 12) instead of a 17 x 17 one, and the speed enters only through b.
+frequency (r <= 12) instead of a 17 x 17 one, and the speed enters only through b. That
+per-design work runs in the compiled kernel of :mod:`truckride.kernel` (its cost model is
+there); ``RideEvaluator.mean_squares(..., kernel="numpy")`` keeps the NumPy reference.
 """
 from __future__ import annotations
 

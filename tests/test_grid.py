@@ -13,8 +13,8 @@ import pytest
 
 from truckride.design import DesignProblem, Scenario, Variable
 from truckride.errors import ParameterError
-from truckride.grid import (ChunkMismatchError, GridResult, grid_designs, non_dominated,
-                            non_dominated_mask, pick_best, read_table, run_grid)
+from truckride.grid import (ChunkMismatchError, GridResult, chunk_text, csv_text, grid_designs,
+                            non_dominated, non_dominated_mask, pick_best, read_table, run_grid)
 from truckride.vehicle import Vehicle
 
 # A small problem: three variables, one scenario; bounds as factors of the reference vehicle.
@@ -255,6 +255,10 @@ def test_table_csv_round_trips_exactly_with_text_columns(problem, tmp_path):
     """table.csv (shortest round-trip repr) reads back bit for bit, text columns included, and
     holds the table as it is when saved, not as the chunks were."""
     res = run_grid(problem, tmp_path / "run", method="oat", chunk_size=3, progress=False)
+    # Joined from the rows the workers formatted into the chunks: the same text as formatting
+    # the assembled table afresh.
+    assert all(chunk_text(p.read_bytes()) for p in (tmp_path / "run" / "chunks").glob("chunk-*.npz"))
+    assert (tmp_path / "run" / "table.csv").read_text() == csv_text(res.table)
     back = read_table(tmp_path / "run" / "table.csv")
     pd.testing.assert_frame_equal(back, res.table.reset_index(drop=True), check_exact=True)
     assert list(back["varied"][:2]) == ["base", problem.names[0]]

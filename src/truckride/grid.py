@@ -214,27 +214,47 @@ def evaluate_chunk(problem, start: int, X: np.ndarray) -> pd.DataFrame:
     return df
 
 
-def chunk_bytes(problem, start: int, X: np.ndarray, varied=None) -> tuple[int, bytes]:
+def chunk_bytes(problem, start: int, X: np.ndarray, varied=None, csv_rows: bool = False) -> tuple[int, bytes]:
     """:func:`evaluate_chunk` as the bytes of its chunk file (``.npz``), with its ``start``.
 
-    Binary columns cost a memory copy to write and read, where formatting every float as text
-    cost as much as evaluating it; the bytes also travel to a remote dask client unchanged, and
-    every table, fresh or resumed, is parsed from the same bytes.
+    Binary columns cost a memory copy to write and read; the bytes also travel to a remote
+    dask client unchanged, and every table, fresh or resumed, is parsed from the same bytes.
 
     Parameters
     ----------
     varied : sequence of str, optional
         The ``varied`` column of a one-at-a-time grid.
+    csv_rows : bool
+        Also store the chunk's rows as ``table.csv`` text (:func:`csv_text`): formatting
+        floats as text costs about as much as evaluating them, so it is done here, in parallel,
+        and ``GridResult.save`` only joins the texts.
     """
     df = evaluate_chunk(problem, start, X)
     if varied is not None:
         df.insert(1, "varied", list(varied))
-    return start, frame_bytes(df)
+    return start, frame_bytes(df, csv_text(df, header=False) if csv_rows else None)
 
 
-def frame_bytes(df: pd.DataFrame) -> bytes:
-    """A table's columns as an uncompressed ``.npz`` (no pickles: text columns as unicode arrays)."""
+def csv_text(table: pd.DataFrame, header: bool = True) -> str:
+    """A table as CSV text, every float as its shortest round-trip repr (exact on reading).
+
+    The csv module formats Python floats with repr in C, several times faster than pandas'
+    per-value ``float_format``.
+    """
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    if header:
+        w.writerow(table.columns)
+    w.writerows(zip(*[table[c].tolist() for c in table.columns]))
+    return buf.getvalue()
+
+
+def frame_bytes(df: pd.DataFrame, text: str | None = None) -> bytes:
+    """A table's columns as an uncompressed ``.npz`` (no pickles: text columns as unicode
+    arrays), with its CSV rows ``text`` if given (see :func:`chunk_text`)."""
     arrays = {"columns": np.array(df.columns, dtype=str)}
+    if text is not None:
+        arrays["csv"] = np.frombuffer(text.encode(), dtype=np.uint8)
     for j, col in enumerate(df.columns):
         values = df[col].to_numpy()
         if values.dtype.kind not in "fiub":
@@ -243,6 +263,12 @@ def frame_bytes(df: pd.DataFrame) -> bytes:
     buf = io.BytesIO()
     np.savez(buf, **arrays)
     return buf.getvalue()
+
+
+def chunk_text(data: bytes) -> str | None:
+    """The CSV rows stored in a chunk's bytes by :func:`chunk_bytes`, or None."""
+    with np.load(io.BytesIO(data), allow_pickle=False) as z:
+        return z["csv"].tobytes().decode() if "csv" in z.files else None
 
 
 def frame_from_bytes(data: bytes) -> pd.DataFrame:
@@ -278,18 +304,10 @@ def read_table(path) -> pd.DataFrame:
 
 
 def write_table_csv(table: pd.DataFrame, path) -> None:
-    """Write a table as CSV, every float as its shortest round-trip repr (exact on reading).
-
-    The csv module formats Python floats with repr in C, several times faster than pandas'
-    per-value ``float_format``; written through a temporary file, so never truncated.
-    """
+    """Write :func:`csv_text` of a table through a temporary file, so never truncated."""
     path = Path(path)
     tmp = path.with_name(path.name + ".tmp")
-    columns = [table[c].tolist() for c in table.columns]
-    with open(tmp, "w", newline="") as f:
-        w = csv.writer(f, lineterminator="\n")
-        w.writerow(table.columns)
-        w.writerows(zip(*columns))
+    tmp.write_text(csv_text(table))
     os.replace(tmp, path)
 
 
@@ -300,6 +318,10 @@ def _canonical(df: pd.DataFrame) -> pd.DataFrame:
         if col != "design" and pd.api.types.is_integer_dtype(df[col]):
             df[col] = df[col].astype(float)
     return df
+
+
+def _table_fingerprint(table: pd.DataFrame) -> tuple:
+    return tuple(table.columns), int(pd.util.hash_pandas_object(table, index=True).sum())
 
 
 def _sha256(data: bytes) -> str:
@@ -376,7 +398,8 @@ def _dask_client(client):
     return client
 
 
-def _execute(shared: SharedProblem, todo: list, n_jobs: int, client, on_done) -> tuple[str, int]:
+def _execute(shared: SharedProblem, todo: list, n_jobs: int, client, on_done, csv_rows: bool = False
+             ) -> tuple[str, int]:
     """Evaluate chunks ``(index, start, X, varied)``, calling ``on_done(index, data)`` as each ends."""
     if client is not None:
         backend, config = "dask", {"client": client, "scatter": [shared]}
@@ -391,7 +414,7 @@ def _execute(shared: SharedProblem, todo: list, n_jobs: int, client, on_done) ->
     index = {start: i for i, start, _, _ in todo}
     with joblib.parallel_config(backend=backend, n_jobs=n_jobs, **config):
         parallel = joblib.Parallel(return_as="generator_unordered", batch_size=1)
-        tasks = (joblib.delayed(chunk_bytes)(shared, start, X, varied) for _, start, X, varied in todo)
+        tasks = (joblib.delayed(chunk_bytes)(shared, start, X, varied, csv_rows) for _, start, X, varied in todo)
         for start, data in parallel(tasks):
             on_done(index[start], data)
     return backend, workers
@@ -474,7 +497,8 @@ def run_grid(problem: DesignProblem, out_dir, method: str = "full", levels=None,
 
     t1 = time.perf_counter()
     try:
-        backend, workers = _execute(SharedProblem(problem), todo, n_workers, client, on_done)
+        backend, workers = _execute(SharedProblem(problem), todo, n_workers, client, on_done,
+                                    csv_rows=n <= CSV_MAX_DESIGNS)
     finally:
         bar.close()
     t2 = time.perf_counter()
@@ -491,6 +515,7 @@ def run_grid(problem: DesignProblem, out_dir, method: str = "full", levels=None,
                         levels=level_counts(problem, levels), backend=backend, n_jobs=n_jobs,
                         workers=workers, chunk_size=chunk_size, chunks_evaluated=len(todo),
                         chunks_skipped=skipped)
+    result._chunk_files = (_table_fingerprint(result.table), paths)
     t4 = time.perf_counter()
     result.timings.update(setup_s=t1 - t0, evaluate_s=t2 - t1, assemble_s=t4 - t2)
     result.wall_time_s = t4 - t0
@@ -568,6 +593,7 @@ class GridResult:
     best: pd.Series = field(init=False)
     best_feasible: bool = field(init=False)
     non_dominated: pd.DataFrame = field(init=False)
+    _chunk_files: tuple | None = field(default=None, init=False, repr=False)
 
     def __post_init__(self):
         self.table.index = pd.Index(self.table["design"].to_numpy(), name=None)
@@ -653,7 +679,8 @@ class GridResult:
         out = Path(out_dir)
         out.mkdir(parents=True, exist_ok=True)
         if self.n_designs <= CSV_MAX_DESIGNS:
-            write_table_csv(self.table, out / "table.csv")
+            if not self._table_from_chunks(out / "table.csv"):
+                write_table_csv(self.table, out / "table.csv")
         else:
             _write_bytes_atomic(frame_bytes(self.table), out / "table.npz")
         self.non_dominated.to_csv(out / "non_dominated.csv", index=False, float_format=FLOAT_FORMAT)
@@ -669,6 +696,25 @@ class GridResult:
                                "chunk_size": self.chunk_size, "chunks_evaluated": self.chunks_evaluated,
                                "chunks_skipped": self.chunks_skipped, "timings_s": self.timings})
         return out
+
+    def _table_from_chunks(self, path: Path) -> bool:
+        """Write ``table.csv`` by joining the rows the workers formatted into the chunk files,
+        if every chunk holds them and the table is still what the chunks hold."""
+        if self._chunk_files is None:
+            return False
+        fingerprint, paths = self._chunk_files
+        if not all(p.exists() for p in paths) or _table_fingerprint(self.table) != fingerprint:
+            return False
+        texts = [chunk_text(p.read_bytes()) for p in paths]
+        if any(t is None for t in texts):
+            return False
+        tmp = path.with_name(path.name + ".tmp")
+        with open(tmp, "w") as f:
+            f.write(csv_text(self.table.iloc[:0]))
+            for t in texts:
+                f.write(t)
+        os.replace(tmp, path)
+        return True
 
 
 def _plain_row(row: pd.Series) -> dict:

@@ -218,10 +218,12 @@ def test_killed_run_resumes_to_the_uninterrupted_table(problem, tmp_path):
     proc = subprocess.Popen([sys.executable, str(script), str(out), json.dumps(CONFIG)],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE)
     try:
-        deadline = time.monotonic() + 60
+        # A guard against a hung run, not a timing: start-up (imports, the kernel's cache) can
+        # take a minute on a loaded machine.
+        deadline = time.monotonic() + 300
         while len(list(chunks.glob("chunk-*.npz"))) < 4:
             assert proc.poll() is None, proc.communicate()
-            assert time.monotonic() < deadline, "no chunks written within 60 s"
+            assert time.monotonic() < deadline, "no chunks written within 300 s"
             time.sleep(0.01)
         os.kill(proc.pid, signal.SIGKILL)
     finally:
@@ -305,7 +307,7 @@ def test_dask_worker_killed_mid_grid_gives_the_uninterrupted_table(problem, tmp_
         pids = client.run(os.getpid)
 
         def kill_one():
-            deadline = time.monotonic() + 120
+            deadline = time.monotonic() + 300
             while len(list(chunks.glob("chunk-*.npz"))) < 3 and time.monotonic() < deadline:
                 time.sleep(0.005)
             address, pid = sorted(pids.items())[0]

@@ -99,6 +99,12 @@ def _time(fn, inner: int) -> float:
     return (time.perf_counter() - t0) / inner
 
 
+def default_out(quick: bool) -> Path:
+    """The results folder: ``results/<name>``, or under ``results/_scratch/`` for ``--quick``, so
+    that a quick run never overwrites the committed results."""
+    return ROOT / "results" / ("_scratch" if quick else "") / "benchmarks"
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", type=Path, default=None,
@@ -106,7 +112,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--quick", action="store_true", help="3 rounds and a batch of 100")
     parser.add_argument("--rounds", type=int, default=None, help="rounds of all paths (default 15)")
     args = parser.parse_args(argv)
-    out = args.out or ROOT / "results" / ("_scratch/benchmarks" if args.quick else "benchmarks")
+    out = args.out or default_out(args.quick)
     out.mkdir(parents=True, exist_ok=True)
     rounds = args.rounds or (3 if args.quick else 15)
     n_batch = 100 if args.quick else 1000

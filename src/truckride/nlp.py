@@ -8,7 +8,7 @@ constant, so for a design x (the k and c of some non-tyre elements)
 
 while M, A and B (tyres only) stay constant. CasADi has no complex numbers, so each
 frequency's complex solve (K - w^2 M + jw C) X = (B + jw A) b is done in real form
-(REFERENCE section 7)::
+(real and imaginary parts as two real equations)::
 
     [[K - w^2 M, -w C], [w C, K - w^2 M]] [Xr; Xi] = [Fr; Fi],
 
@@ -806,9 +806,10 @@ class NLPResult:
             f"Best design of the CasADi/IPOPT search (truckride.nlp): objective {self.objective:.6g} m/s^2 "
             f"(baseline {self.baseline_objective:.6g}), status {self.status}."))
         write_json(out / "best.json", self.to_dict())
-        self.history.to_csv(out / "history.csv", index=False)
+        from truckride.runlock import to_csv_atomic
+        to_csv_atomic(self.history, out / "history.csv", index=False)
         if len(self.limit_sensitivity):
-            self.limit_sensitivity.to_csv(out / "limit_sensitivity.csv", index=False)
+            to_csv_atomic(self.limit_sensitivity, out / "limit_sensitivity.csv", index=False)
         write_provenance(out, config=self.problem_config, wall_time_s=self.wall_time_s, nlp=self.info)
         return out
 
@@ -913,8 +914,11 @@ def optimise(problem: DesignProblem, n_starts: int = 8, starts=None, seed: int =
     elif workers == "threads":
         runs = _solve_starts_threaded(problem, U0, settings, n_jobs)
     else:
-        from joblib import Parallel, delayed
-        runs = Parallel(n_jobs=n_jobs, backend="loky")(delayed(_solve_start)(problem, u0, settings) for u0 in U0)
+        from joblib import Parallel, delayed, parallel_config
+
+        from truckride.runlock import loky_config  # workers end when this process dies
+        with parallel_config(backend="loky", n_jobs=n_jobs, **loky_config()):
+            runs = Parallel()(delayed(_solve_start)(problem, u0, settings) for u0 in U0)
     solve_wall = time.perf_counter() - t_solve
     builds = [r["build_time_s"] for r in runs if r["build_time_s"] > 0]
     build_time = max(builds) if builds else 0.0

@@ -178,3 +178,24 @@ def test_scenario_with_a_users_own_road():
         Scenario({"csp": 1e-6}, 50.0)
     with pytest.raises(ParameterError, match="did you mean 'waviness'"):
         Scenario({"csp": 1e-6, "wavines": 2.0}, 50.0)
+
+
+def test_evaluate_batch_blocks_do_not_change_the_table():
+    """Blocks of 7 designs fill the same preallocated table as one block: same columns, same
+    dtypes (float metrics, object ``binding``, bool ``feasible``) and the same values as the
+    designs evaluated one at a time (to rounding: a single design takes other BLAS paths)."""
+    p = DesignProblem()
+    rng = np.random.default_rng(2)
+    X = p.lower + rng.random((20, len(p.names))) * (p.upper - p.lower)
+    one = p.evaluate_batch(X)
+    blocks = p.evaluate_batch(X, chunk=7)
+    assert list(blocks.columns) == list(one.columns)
+    assert blocks["binding"].dtype == object and blocks["feasible"].dtype == bool
+    assert (one.drop(columns=["binding", "feasible"]).dtypes == np.float64).all()
+    singles = [p.evaluate(x) for x in X[:3]]
+    num = [c for c in one.columns if c not in ("binding", "feasible")]
+    np.testing.assert_allclose(blocks[num].to_numpy(), one[num].to_numpy(), rtol=1e-12, atol=1e-12)
+    for i, row in enumerate(singles):
+        np.testing.assert_allclose([row[c] for c in num], one.loc[i, num].to_numpy(dtype=float),
+                                   rtol=1e-12, atol=1e-12)
+        assert row["feasible"] == one.loc[i, "feasible"]

@@ -116,3 +116,31 @@ def test_unladen_heights_follow_the_static_displacements():
     lost = (base.kingpin_load_N - s.kingpin_load_N) / LADEN.fifth_wheel.stiffness
     assert fw["offset_m"] == pytest.approx(-lost, rel=1e-9)
     assert s.angles["trailer_pitch"] > 0
+
+
+def test_low_rank_statics_update_equals_the_direct_solve():
+    """StaticsUpdate (Woodbury update of the base statics) against solve_statics, a direct
+    bordered solve, on designs that change levelled and free elements (seat and cab rear mount
+    are levelled on the reference vehicle) by 1/16 to 16 times their stiffness. Tolerance:
+    both are backward-stable solves of a system conditioned like K; 1e-12 of the largest value
+    leaves two orders of magnitude over the 1e-14 seen."""
+    from truckride.model import StaticsUpdate
+    model = RideModel(Vehicle.reference())
+    table, f = model.table, model.gravity_load()
+    rows = [table.index(n) for n in ("seat", "cab.front_mount", "cab.rear_mount", "fifth_wheel",
+                                     "component-1.mount")]
+    assert table.levelled[rows].any() and not table.levelled[rows].all()
+    rng = np.random.default_rng(0)
+    k = table.k[rows] * np.exp(rng.uniform(np.log(1 / 16), np.log(16), (50, len(rows))))
+    k[0] = table.k[rows]                                     # the base design itself
+    kk = np.broadcast_to(table.k, (len(k), len(table.k))).copy()
+    kk[:, rows] = k
+    X_ref, F_ref = solve_statics(table, f, kk)
+    X, F = StaticsUpdate(table, f, rows).solve(k)
+    np.testing.assert_allclose(X, X_ref, rtol=0, atol=1e-12 * np.abs(X_ref).max())
+    np.testing.assert_allclose(F, F_ref, rtol=0, atol=1e-12 * np.abs(F_ref).max())
+    # A levelled element's force does not depend on its own stiffness; the update keeps that.
+    lev = [i for i, r in enumerate(rows) if table.levelled[r]][0]
+    k2 = k.copy()
+    k2[:, lev] *= 3.0
+    np.testing.assert_allclose(StaticsUpdate(table, f, rows).solve(k2)[1], F, rtol=0, atol=1e-12 * np.abs(F).max())

@@ -24,7 +24,8 @@ from truckride.errors import ParameterError, unknown_name_error
 from truckride.limits import LimitSet, limit_set
 from truckride.margins import (Margin, StaticView, Views, build_catalogue, check_upper_bounds,
                                is_feasible)
-from truckride.model import GRAVITY, RideModel, attitude, point_heights, solve_statics, static_offset
+from truckride.model import (GRAVITY, RideModel, StaticsUpdate, attitude, point_heights, solve_statics,
+                             static_offset)
 from truckride.response import (ACCELERATION, STROKE, TYRE_FORCE, FrequencyGrid, RideEvaluator,
                                 output_locations, output_specs)
 from truckride.road import RoadPSD, custom_road, get_road
@@ -564,12 +565,30 @@ class DesignProblem:
         """
         return self.evaluate_batch(self.as_array(design)[None], upper_bounds=upper_bounds).iloc[0].to_dict()
 
-    def evaluate_batch(self, X, chunk: int = 256, upper_bounds: dict | None = None) -> pd.DataFrame:
-        """Metrics of many designs (rows of ``X``, variable order), one row per design."""
+    def evaluate_batch(self, X, chunk: int = 4096, upper_bounds: dict | None = None) -> pd.DataFrame:
+        """Metrics of many designs (rows of ``X``, variable order), one row per design.
+
+        Blocks of ``chunk`` designs fill one preallocated float array (a column per metric);
+        the table is built from it once, with the ``binding`` and ``feasible`` columns last.
+        """
         X = np.atleast_2d(np.asarray(X, dtype=float))
         self.check_bounds(X)
-        parts = [self._evaluate_block(X[lo:lo + chunk], upper_bounds) for lo in range(0, len(X), chunk)]
-        return pd.concat(parts, ignore_index=True)
+        nd = len(X)
+        names = values = None
+        binding = np.empty(nd, dtype=object)
+        for lo in range(0, nd, chunk):
+            cols = self._evaluate_block(X[lo:lo + chunk], upper_bounds)
+            binding[lo:lo + chunk] = cols.pop("binding")
+            cols.pop("feasible")
+            if values is None:
+                names = list(cols)
+                values = np.empty((len(names), nd))
+            for j, v in enumerate(cols.values()):
+                values[j, lo:lo + chunk] = v
+        table = pd.DataFrame(values.T, columns=names, copy=False)
+        table["binding"] = binding
+        table["feasible"] = is_feasible(table["min_margin"].to_numpy())
+        return table
 
     def catalogue(self, upper_bounds: dict | None = None) -> list[Margin]:
         """The problem's constraints (:func:`truckride.margins.build_catalogue`), cached."""
@@ -579,9 +598,9 @@ class DesignProblem:
             self._cache[key] = build_catalogue(self, ub)
         return self._cache[key]
 
-    def _evaluate_block(self, X: np.ndarray, upper_bounds=None) -> pd.DataFrame:
-        """Metrics of a block of designs: statics and mean squares per load case, then every
-        catalogue entry on the views they fill."""
+    def _evaluate_block(self, X: np.ndarray, upper_bounds=None) -> dict[str, np.ndarray]:
+        """Metrics of a block of designs by column (the order of ``evaluate_batch``): statics and
+        mean squares per load case, then every catalogue entry on the views they fill."""
         nd = len(X)
         cols: dict[str, np.ndarray] = {n: X[:, j] for j, n in enumerate(self.names)}
         catalogue = self.catalogue(upper_bounds)
@@ -638,7 +657,7 @@ class DesignProblem:
         cols["min_margin"] = M.min(axis=1)
         cols["binding"] = np.array(names, dtype=object)[M.argmin(axis=1)]
         cols["feasible"] = is_feasible(cols["min_margin"])
-        return pd.DataFrame(cols)
+        return cols
 
     def margin_names(self, upper_bounds: dict | None = None) -> list[str]:
         """Names of the margin columns of ``evaluate_batch`` (without the ``margin.`` prefix)."""
@@ -685,9 +704,10 @@ class DesignProblem:
         f = model.gravity_load()
         if self.fast:
             ev, k, _ = self._changes(load_case, X)
-            kk = np.broadcast_to(table.k, (len(X), len(table.k))).copy()
-            kk[:, ev.design_index] = k
-            disp, force = solve_statics(table, f, kk)
+            key = ("statics", load_case)
+            if key not in self._cache:     # a low-rank update of the base statics per design
+                self._cache[key] = StaticsUpdate(table, f, ev.design_index)
+            disp, force = self._cache[key].solve(k)
             vehicles = [model.vehicle]
         else:
             models = [RideModel(self.vehicle(x, load_case)) for x in X]

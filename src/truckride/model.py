@@ -395,6 +395,62 @@ def solve_statics(table: ElementTable, f: np.ndarray, k: np.ndarray | None = Non
     return (X[0], force[0]) if single else (X, force)
 
 
+class StaticsUpdate:
+    """:func:`solve_statics` for many designs that change the stiffness of a few elements.
+
+    With levelling the statics are the bordered system ``A(k) z = [f; 0]`` of
+    :func:`solve_statics`. Changing the stiffness of r elements E by ``dk`` (levelled elements
+    carry none, so theirs are zero) adds ``U diag(dk) U^T`` to ``A``, ``U = [D_E^T; 0]``, and
+    the Woodbury identity (Golub and Van Loan, Matrix Computations, 4th ed., sec. 2.1.4) gives,
+    from the base solution ``z0`` and ``W = A0^-1 U`` (r base solves, once),
+
+        z = z0 - W y,   (I + diag(dk) G) y = diag(dk) p,   G = U^T W,  p = U^T z0,
+
+    one r x r solve per design instead of an (n + n_valves)-square one; the form keeps
+    ``dk = 0`` regular. ``z`` is linear in the load, so the valve forces follow the same
+    update. Displacements and forces agree with :func:`solve_statics` to rounding (about
+    1e-14 of their largest value; tests/test_heights.py).
+
+    Parameters
+    ----------
+    table : ElementTable
+    f : ndarray (n_dof,)
+        Generalised gravity load (N).
+    elements : sequence of int
+        Rows of the elements whose stiffness changes.
+    """
+
+    def __init__(self, table: ElementTable, f: np.ndarray, elements):
+        self.table = table
+        self.elements = np.asarray(elements, dtype=int)
+        self.free = np.where(table.levelled, 0.0, 1.0)
+        self.X0, self.F0 = solve_statics(table, f)
+        DE = table.D[self.elements]                                     # (r, n_dof)
+        # Column e of W: the base statics under the unit force pair d_e of element e.
+        basis = [solve_statics(table, d) for d in DE]
+        self.WX = np.array([b[0] for b in basis]).T                     # (n_dof, r)
+        self.WF = np.array([b[1] for b in basis]).T                     # (ne, r)
+        self.G = DE @ self.WX
+        self.p = DE @ self.X0
+        self.valve = np.flatnonzero(table.levelled)
+
+    def solve(self, k: np.ndarray):
+        """Displacements (n_design, n_dof) and element forces (n_design, ne) for the
+        stiffnesses ``k`` (n_design, r) of the elements, like ``solve_statics``."""
+        k = np.atleast_2d(np.asarray(k, dtype=float))
+        table, e = self.table, self.elements
+        dk = (k - table.k[e]) * self.free[e]
+        A = np.eye(len(e)) + dk[:, :, None] * self.G[None]
+        y = np.linalg.solve(A, (dk * self.p)[..., None])[..., 0]
+        X = self.X0 - y @ self.WX.T
+        kk = np.broadcast_to(table.k, (len(k), len(table.k))).copy()
+        kk[:, e] = k
+        force = -(kk * self.free) * (X @ table.D.T)
+        # A levelled element's force is its valve's multiplier, linear in the load like X.
+        force[:, self.valve] = self.F0[self.valve] - y @ self.WF[self.valve].T
+        return X, force
+
+
 @dataclass(frozen=True)
 class Statics:
     """Static equilibrium under gravity.

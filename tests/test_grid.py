@@ -325,3 +325,16 @@ def test_dask_worker_killed_mid_grid_gives_the_uninterrupted_table(problem, tmp_
     assert 3 <= killed["done_before"] < n, killed                       # mid-grid
     assert res.chunks_evaluated == n
     pd.testing.assert_frame_equal(res.table, clean.table, check_exact=True)
+
+
+def test_table_format_npz_holds_the_same_table(problem, full, tmp_path):
+    """table_format="npz" saves table.npz and no table.csv; it reads back as the CSV run's
+    table bit for bit (both paths are exact), and an unknown format is refused by name."""
+    res = run_grid(problem, tmp_path / "npz", progress=False, table_format="npz")
+    assert (tmp_path / "npz" / "table.npz").exists() and not (tmp_path / "npz" / "table.csv").exists()
+    assert not any(chunk_text(p.read_bytes()) for p in (tmp_path / "npz" / "chunks").glob("chunk-*.npz"))
+    pd.testing.assert_frame_equal(read_table(tmp_path / "npz" / "table.npz"), full.table.reset_index(drop=True),
+                                  check_exact=True)
+    pd.testing.assert_frame_equal(res.table, full.table, check_exact=True)
+    with pytest.raises(ParameterError, match="table_format"):
+        run_grid(problem, tmp_path / "bad", progress=False, table_format="xlsx")

@@ -64,6 +64,7 @@ MAX_DESIGNS = 5_000_000
 #: Larger tables are saved as ``table.npz`` (exact, about 1 kB per design) instead of
 #: ``table.csv``: a CSV of a million designs x 100 columns is 2 GB and minutes of formatting.
 CSV_MAX_DESIGNS = 200_000
+TABLE_FORMATS = ("auto", "csv", "npz")
 #: 2: chunks as .npz (format 1 wrote CSV chunks; such folders need restart=True).
 MANIFEST_FORMAT = 2
 
@@ -251,12 +252,22 @@ def csv_text(table: pd.DataFrame, header: bool = True) -> str:
 
 
 def frame_bytes(df: pd.DataFrame, text: str | None = None) -> bytes:
-    """A table's columns as an uncompressed ``.npz`` (no pickles: text columns as unicode
-    arrays), with its CSV rows ``text`` if given (see :func:`chunk_text`)."""
-    arrays = {"columns": np.array(df.columns, dtype=str)}
+    """A table as an uncompressed ``.npz`` (no pickles), with its CSV rows ``text`` if given
+    (see :func:`chunk_text`).
+
+    The float64 columns go into one 2-D array (``floats``, a row per column): a file of a few
+    arrays reads and writes in a memory copy, where an array per column costs a header each
+    (about 0.5 ms per array to parse). Other columns are stored one by one, text as unicode.
+    """
+    columns = list(df.columns)
+    floats = [c for c in columns if df[c].dtype == np.float64]
+    arrays = {"columns": np.array(columns, dtype=str), "float_columns": np.array(floats, dtype=str),
+              "floats": np.ascontiguousarray(df[floats].to_numpy(dtype=np.float64).T)}
     if text is not None:
         arrays["csv"] = np.frombuffer(text.encode(), dtype=np.uint8)
-    for j, col in enumerate(df.columns):
+    for j, col in enumerate(columns):
+        if col in floats:
+            continue
         values = df[col].to_numpy()
         if values.dtype.kind not in "fiub":
             values = values.astype(str)
@@ -276,11 +287,19 @@ def frame_from_bytes(data: bytes) -> pd.DataFrame:
     """Inverse of :func:`frame_bytes`."""
     with np.load(io.BytesIO(data), allow_pickle=False) as z:
         columns = z["columns"].tolist()
-        cols = {}
+        floats = z["float_columns"].tolist()
+        df = pd.DataFrame(z["floats"].T, columns=floats)
         for j, col in enumerate(columns):
-            values = z[f"c{j}"]
-            cols[col] = values.astype(object) if values.dtype.kind == "U" else values
-    return pd.DataFrame(cols, columns=columns)
+            if col not in df.columns:
+                values = z[f"c{j}"]
+                df[col] = values.astype(object) if values.dtype.kind == "U" else values
+    return df[columns] if list(df.columns) != columns else df
+
+
+def _table_format(fmt: str, n_designs: int) -> str:
+    if fmt == "auto":
+        return "csv" if n_designs <= CSV_MAX_DESIGNS else "npz"
+    return fmt
 
 
 # ---------------------------------------------------------------------- chunk files
@@ -433,7 +452,7 @@ def _execute(shared: SharedProblem, todo: list, n_jobs: int, client, on_done, cs
 
 def run_grid(problem: DesignProblem, out_dir, method: str = "full", levels=None, base=None,
              n_jobs: int = 1, client=None, chunk_size: int | None = None, progress: bool = True,
-             restart: bool = False, tag: str | None = None) -> GridResult:
+             restart: bool = False, tag: str | None = None, table_format: str = "auto") -> GridResult:
     """Evaluate a grid of designs, checkpointing chunks, and save the results in ``out_dir``.
 
     Parameters
@@ -463,6 +482,12 @@ def run_grid(problem: DesignProblem, out_dir, method: str = "full", levels=None,
     tag : str, optional
         Recorded in the chunk manifest and compared like the rest of it (a study passes the
         hash of its whole configuration, so chunks of another configuration are never reused).
+    table_format : {"auto", "csv", "npz"}
+        How the table is saved: ``table.csv`` (text, shortest round-trip repr, exact) or
+        ``table.npz`` (binary, exact; :func:`read_table` reads both). Formatting a float as text
+        costs about 3 us, several times its share of the evaluation (243 columns of the
+        default problem: 0.7 ms per design against 0.1 ms to evaluate it on three scenarios),
+        so large tables are binary; "auto": CSV up to ``CSV_MAX_DESIGNS`` designs.
 
     Returns
     -------
@@ -470,6 +495,8 @@ def run_grid(problem: DesignProblem, out_dir, method: str = "full", levels=None,
         The table is the same for every backend and n_jobs, and for a resumed run.
     """
     t0 = time.perf_counter()
+    if table_format not in TABLE_FORMATS:
+        raise ParameterError("table_format", table_format, f"must be one of {', '.join(TABLE_FORMATS)}")
     if not isinstance(problem, DesignProblem):
         raise ParameterError("problem", type(problem).__name__, "must be a DesignProblem")
     n_workers = _check_n_jobs(n_jobs)
@@ -512,7 +539,7 @@ def run_grid(problem: DesignProblem, out_dir, method: str = "full", levels=None,
     t1 = time.perf_counter()
     try:
         backend, workers = _execute(SharedProblem(problem), todo, n_workers, client, on_done,
-                                    csv_rows=n <= CSV_MAX_DESIGNS)
+                                    csv_rows=_table_format(table_format, n) == "csv")
     finally:
         bar.close()
     t2 = time.perf_counter()
@@ -528,7 +555,7 @@ def run_grid(problem: DesignProblem, out_dir, method: str = "full", levels=None,
     result = GridResult(problem=problem, table=table, baseline=baseline, method=method,
                         levels=level_counts(problem, levels), backend=backend, n_jobs=n_jobs,
                         workers=workers, chunk_size=chunk_size, chunks_evaluated=len(todo),
-                        chunks_skipped=skipped)
+                        chunks_skipped=skipped, table_format=table_format)
     result._chunk_files = (_table_fingerprint(result.table), paths)
     t4 = time.perf_counter()
     result.timings.update(setup_s=t1 - t0, evaluate_s=t2 - t1, assemble_s=t4 - t2)
@@ -604,6 +631,8 @@ class GridResult:
     chunks_skipped: int
     timings: dict = field(default_factory=dict)
     wall_time_s: float = float("nan")
+    #: "csv", "npz" or "auto" (see :func:`run_grid`).
+    table_format: str = "auto"
     best: pd.Series = field(init=False)
     best_feasible: bool = field(init=False)
     non_dominated: pd.DataFrame = field(init=False)
@@ -687,12 +716,12 @@ class GridResult:
         return "\n".join(lines)
 
     def save(self, out_dir) -> Path:
-        """Write ``table.csv`` (``table.npz`` above ``CSV_MAX_DESIGNS`` designs), ``best.toml``,
+        """Write ``table.csv`` (or ``table.npz``: ``table_format``), ``best.toml``,
         ``best.json``, ``non_dominated.csv``, ``summary.md`` and ``provenance.json`` into
         ``out_dir``; returns the folder. :func:`read_table` reads either table."""
         out = Path(out_dir)
         out.mkdir(parents=True, exist_ok=True)
-        if self.n_designs <= CSV_MAX_DESIGNS:
+        if _table_format(self.table_format, self.n_designs) == "csv":
             if not self._table_from_chunks(out / "table.csv"):
                 write_table_csv(self.table, out / "table.csv")
         else:

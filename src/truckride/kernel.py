@@ -86,6 +86,7 @@ def _build():
         pw = np.empty(nf)
         big = np.empty(nf)
         piv = np.empty((r, nf), np.int64)
+        swaps = np.empty(r, np.bool_)
         for d in range(nd):
             # Delta = dk + s dc with s = j w.
             for i in range(r):
@@ -112,7 +113,13 @@ def _build():
                         if m2 > big[f]:
                             big[f] = m2
                             piv[k, f] = i
-                for i in range(k + 1, r):
+                # Row exchanges, skipped where no frequency needs one (the usual case: the
+                # diagonal of I + Delta G dominates), which leaves the arithmetic unchanged.
+                swaps[k] = False
+                for f in range(nf):
+                    if piv[k, f] != k:
+                        swaps[k] = True
+                for i in range(k + 1, r if swaps[k] else 0):
                     for j in range(r):
                         for f in range(nf):
                             sw = piv[k, f] == i
@@ -150,7 +157,7 @@ def _build():
                         br[i, f] = dr[i, f] * P0r[s, i, f] - di[i, f] * P0i[s, i, f]
                         bi[i, f] = dr[i, f] * P0i[s, i, f] + di[i, f] * P0r[s, i, f]
                 for k in range(r):
-                    for i in range(k + 1, r):
+                    for i in range(k + 1, r if swaps[k] else 0):
                         for f in range(nf):
                             sw = piv[k, f] == i
                             ar, ai, xr, xi = br[k, f], bi[k, f], br[i, f], bi[i, f]

@@ -38,7 +38,8 @@ results: $(STAMP)
 	$(BIN)/python studies/placement_then_ride.py
 	$(BIN)/python studies/optimise_casadi.py
 	$(BIN)/python studies/benchmark_evaluator.py
-	$(BIN)/python studies/benchmark_grid.py
+	$(BIN)/python studies/benchmark_scaling.py
+	$(BIN)/python studies/benchmark_grid.py --dask
 	$(BIN)/python studies/benchmark_uq.py
 
 # Mutation testing (mutmut 3), not part of CI: about an hour for iso2631, road and limits on 2 cores.

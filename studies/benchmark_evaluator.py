@@ -16,7 +16,8 @@ the default grid (200 frequencies), all 24 outputs:
 
 Every path is timed once per round, the rounds alternate, and ratios are taken within a round,
 so a load change on the shared machine hits all paths alike; the table gives the median and the
-range over rounds. Each path's flops come from ``truckride.kernel.flop_count`` (the kernel's own
+range over rounds of the CPU time of the timing thread (``time.thread_time``: on a shared
+machine wall time also counts the waits for a core), with the wall-time median beside it. Each path's flops come from ``truckride.kernel.flop_count`` (the kernel's own
 count) for the evaluator rows, and the issue's limit of 25-50 us per design-scenario (about
 250 kflop in compiled code) is set beside them. BLAS is pinned to one thread: per-core figures.
 
@@ -92,11 +93,12 @@ def control_transfer_factory(model: RideModel, specs):
     return transfer, control.__version__
 
 
-def _time(fn, inner: int) -> float:
-    t0 = time.perf_counter()
+def _time(fn, inner: int) -> tuple[float, float]:
+    """Wall and CPU time (of this thread: BLAS and the kernel run on it alone) per call."""
+    t0, c0 = time.perf_counter(), time.thread_time()
     for _ in range(inner):
         fn()
-    return (time.perf_counter() - t0) / inner
+    return (time.perf_counter() - t0) / inner, (time.thread_time() - c0) / inner
 
 
 def default_out(quick: bool) -> Path:
@@ -168,22 +170,24 @@ def main(argv: list[str] | None = None) -> int:
     records = []
     for rnd in range(rounds):
         for name, what, per, _, fn, inner in paths:
-            records.append({"round": rnd, "path": name, "seconds": _time(fn, inner) / per})
+            wall, cpu = _time(fn, inner)
+            records.append({"round": rnd, "path": name, "seconds": wall / per, "cpu_seconds": cpu / per,
+                            "load1": os.getloadavg()[0]})
     tracemalloc.start()
     ev.mean_squares([SPEED], [road], dk, dc)
     peak_mb = tracemalloc.get_traced_memory()[1] / 2**20
     tracemalloc.stop()
 
     df = pd.DataFrame(records)
-    naive = df[df["path"] == "naive"].set_index("round")["seconds"]
-    df["speedup_vs_naive"] = df["round"].map(naive) / df["seconds"]
+    naive = df[df["path"] == "naive"].set_index("round")["cpu_seconds"]
+    df["speedup_vs_naive"] = df["round"].map(naive) / df["cpu_seconds"]
     df.to_csv(out / "evaluator.csv", index=False, float_format="%.6g")
     flops = kernel.flop_count(len(DESIGN_ELEMENTS), grid.n, 1, len(specs), 1, len(ev.acceleration_labels))
     summary = {}
     for name, what, *_ in paths:
         d = df[df["path"] == name]
-        summary[name] = {"what": what, "median_s": d["seconds"].median(), "min_s": d["seconds"].min(),
-                         "max_s": d["seconds"].max(), "speedup": d["speedup_vs_naive"].median(),
+        summary[name] = {"what": what, "median_s": d["cpu_seconds"].median(), "min_s": d["cpu_seconds"].min(),
+                         "max_s": d["cpu_seconds"].max(), "wall_s": d["seconds"].median(), "speedup": d["speedup_vs_naive"].median(),
                          "speedup_min": d["speedup_vs_naive"].min(), "speedup_max": d["speedup_vs_naive"].max()}
 
     cmd = "python studies/benchmark_evaluator.py" + (" " + " ".join(sys.argv[1:]) if argv is None and sys.argv[1:] else "")
@@ -193,23 +197,26 @@ def main(argv: list[str] | None = None) -> int:
         f"{grid.f_min:g}-{grid.f_max:g} Hz), {len(specs)} outputs (accelerations, strokes, tyre forces), "
         f"r = {len(DESIGN_ELEMENTS)} design elements; BLAS on one thread. {rounds} rounds, every path once "
         f"per round; 1-minute load average {load_start[0]:.2f} at the start, {os.getloadavg()[0]:.2f} at the "
-        "end (2 cores, shared: absolute times are upper bounds, the ratios within a round are the figures).",
+        "end (2 cores, shared). Times are CPU time of the timing thread (`time.thread_time`), which "
+        "waiting for a core does not inflate; wall time beside it. Ratios are taken within a round.",
         "",
-        "| path | what | median (ms) | range (ms) | speed-up vs naive, median (range) |",
-        "|---|---|---:|---:|---:|",
+        "| path | what | CPU median (ms) | CPU range (ms) | wall median (ms) | speed-up vs naive, median (range) |",
+        "|---|---|---:|---:|---:|---:|",
     ]
     for name, s in summary.items():
         lines.append(f"| {name} | {s['what']} | {s['median_s'] * 1e3:.4f} | {s['min_s'] * 1e3:.4f}-"
-                     f"{s['max_s'] * 1e3:.4f} | {s['speedup']:.1f}x ({s['speedup_min']:.1f}-{s['speedup_max']:.1f}) |")
+                     f"{s['max_s'] * 1e3:.4f} | {s['wall_s'] * 1e3:.4f} | "
+                     f"{s['speedup']:.1f}x ({s['speedup_min']:.1f}-{s['speedup_max']:.1f}) |")
     ok = lambda flag: "met" if flag else "NOT met"  # noqa: E731
     lines += ["", "## Against the goals and the flop-count limit", ""]
     if compiled:
         single, batch = summary["evaluator"]["median_s"], summary["batch"]["median_s"]
         lines += [
-            f"* One design: {single * 1e3:.4f} ms (goal <= {GOAL_SINGLE_S * 1e3:g} ms: {ok(single <= GOAL_SINGLE_S)}), "
+            f"* One design: {single * 1e3:.4f} ms CPU, {summary['evaluator']['wall_s'] * 1e3:.4f} ms wall (goal <= {GOAL_SINGLE_S * 1e3:g} ms: {ok(single <= GOAL_SINGLE_S)}), "
             f"{summary['evaluator']['speedup']:.0f}x the naive loop, "
             f"{summary['evaluator-numpy']['median_s'] / single:.1f}x the NumPy reference path.",
-            f"* Batch of {n_batch}: {batch * 1e6:.1f} us per design-scenario (goal <= {GOAL_BATCH_S * 1e6:g} us: "
+            f"* Batch of {n_batch}: {batch * 1e6:.1f} us CPU per design-scenario, "
+            f"{summary['batch']['wall_s'] * 1e6:.1f} us wall (goal <= {GOAL_BATCH_S * 1e6:g} us: "
             f"{ok(batch <= GOAL_BATCH_S)}), {summary['batch-numpy']['median_s'] / batch:.1f}x the NumPy reference "
             f"path; peak traced memory {peak_mb:.1f} MiB.",
             f"* Flops: the kernel does {flops / 1e3:.0f} kflop per design-scenario (`truckride.kernel.flop_count`; "

@@ -88,11 +88,12 @@ def _cpu_snapshot() -> tuple[int, int]:
     return busy, mine
 
 
-def _run(problem, levels, n_jobs, out, label, client=None):
+def _run(problem, levels, n_jobs, out, label, client=None, table_format="npz"):
     load0 = os.getloadavg()
     cpu0 = _cpu_snapshot()
     t0 = time.perf_counter()
-    res = run_grid(problem, out, levels=levels, n_jobs=n_jobs, client=client, progress=False, restart=True)
+    res = run_grid(problem, out, levels=levels, n_jobs=n_jobs, client=client, progress=False, restart=True,
+                   table_format=table_format)
     wall = time.perf_counter() - t0
     cpu1 = _cpu_snapshot()
     load1 = os.getloadavg()
@@ -101,14 +102,15 @@ def _run(problem, levels, n_jobs, out, label, client=None):
     cpu_s = (cpu1[1] - cpu0[1]) / hz
     others = max(0.0, ((cpu1[0] - cpu0[0]) - (cpu1[1] - cpu0[1])) / hz / wall)
     work = res.n_designs * len(problem.scenarios)
-    row = {"run": label, "n_jobs": n_jobs, "backend": res.backend, "designs": res.n_designs, "scenarios": len(problem.scenarios),
+    row = {"run": label, "n_jobs": n_jobs, "backend": res.backend, "table": table_format,
+           "designs": res.n_designs, "scenarios": len(problem.scenarios),
            "chunks": res.chunks_evaluated, "chunk_size": res.chunk_size,
            "wall_s": wall, "evaluate_s": res.timings["evaluate_s"], "cpu_s": cpu_s,
            "rate": work / wall, "rate_evaluate": work / res.timings["evaluate_s"],
            "rate_per_cpu_s": work / cpu_s if cpu_s > 0 else float("nan"),
            "other_cores_busy": others, "load1_before": load0[0], "load1_after": load1[0],
            **{f"{k}": v for k, v in res.timings.items()}}
-    print(f"{label:>10} {res.backend} x{res.workers}: {row['rate']:8.0f} designs x scenarios/s "
+    print(f"{label:>10} {res.backend} x{res.workers} ({table_format}): {row['rate']:8.0f} designs x scenarios/s "
           f"(evaluation phase {row['rate_evaluate']:.0f}/s, {row['rate_per_cpu_s']:.0f} per CPU second); "
           f"other processes kept {others:.2f} cores busy; load {load0[0]:.2f} -> {load1[0]:.2f}", flush=True)
     return row, res.table
@@ -215,11 +217,12 @@ def main(argv=None) -> int:
         _shutdown_workers()
         row, _ = _run(problem, levels, 2, tmp / "cold", "cold-start")
         rows.append(row)
-        configs = [(1, None), (2, None)] + ([(2, client)] if client is not None else [])
+        configs = [(1, None, "npz"), (2, None, "npz")] + ([(2, client, "npz")] if client is not None else []) \
+            + [(2, None, "csv")]
         for rep in range(repeats):
-            for n_jobs, cl in configs:
-                key = "dask" if cl is not None else n_jobs
-                row, table = _run(problem, levels, n_jobs, tmp / f"{key}-{rep}", f"repeat {rep + 1}", cl)
+            for n_jobs, cl, fmt in configs:
+                key = "dask" if cl is not None else n_jobs if fmt == "npz" else "2 (table.csv)"
+                row, table = _run(problem, levels, n_jobs, tmp / f"{key}-{rep}", f"repeat {rep + 1}", cl, fmt)
                 rows.append(row)
                 tables.setdefault(key, table)
         if client is not None:
@@ -228,7 +231,8 @@ def main(argv=None) -> int:
 
     df = pd.DataFrame(rows)
     warm = df[df["run"] != "cold-start"]
-    loky = warm[warm["backend"] != "dask"]
+    loky = warm[(warm["backend"] != "dask") & (warm["table"] == "npz")]
+    csv_rate = warm[warm["table"] == "csv"]["rate"].max()
     best = loky.groupby("n_jobs")["rate"].max()
     best_eval = loky.groupby("n_jobs")["rate_evaluate"].max()
     best_cpu = loky.groupby("n_jobs")["rate_per_cpu_s"].max()
@@ -252,7 +256,9 @@ def main(argv=None) -> int:
         f"Grid: full factorial of {len(VARIABLES)} variables x {levels} levels = {int(cold['designs'])} designs "
         f"x {int(cold['scenarios'])} scenarios, chunks of {int(cold['chunk_size'])} designs. "
         "Rate = designs x scenarios / wall time of the whole `run_grid` call (evaluation, checkpoint files, "
-        "assembly, saving); the evaluation-phase rate leaves out assembly and saving. "
+        "assembly, saving the table as table.npz); the evaluation-phase rate leaves out assembly and saving; "
+        "per CPU second divides by the CPU time of all the run's processes instead (what one core does "
+        "when it is not waiting for the shared machine). "
         f"Each configuration ran {repeats} time(s), alternating; the fastest run counts.", "",
         "| workers | rate (designs x scenarios / s) | per core | evaluation phase only | per CPU second |",
         "|---:|---:|---:|---:|---:|",
@@ -264,7 +270,11 @@ def main(argv=None) -> int:
         f"- Speed-up one -> two workers: **{speedup:.2f}x** (evaluation phase: "
         f"{best_eval[2] / best_eval[1]:.2f}x); target >= {TARGET_SPEEDUP}x: {ok(speedup >= TARGET_SPEEDUP)}.",
         f"- Per-core rate: {per_core[1]:.0f} (one worker), {per_core[2]:.0f} (two); target >= "
-        f"{TARGET_PER_CORE:.0f}: {ok(min(per_core.values()) >= TARGET_PER_CORE)}.",
+        f"{TARGET_PER_CORE:.0f}: {ok(min(per_core.values()) >= TARGET_PER_CORE)} in wall time; per CPU second "
+        f"{best_cpu[1]:.0f} (one worker), {best_cpu[2]:.0f} (two): {ok(best_cpu.min() >= TARGET_PER_CORE)}.",
+        f"- The same grid saved as table.csv (two workers format their chunks' rows as text, at about "
+        f"3 us per float): {csv_rate:.0f} designs x scenarios / s, {csv_rate / best[2]:.2f} of the table.npz rate. "
+        "Studies write table.csv up to `grid.CSV_MAX_DESIGNS` designs (`run_grid(table_format=...)`).",
         f"- Work per CPU second (all processes of the run: main and workers) with two workers is "
         f"{efficiency:.2f} of that with one, so on two otherwise idle cores the speed-up could reach "
         f"at most {2 * efficiency:.2f}x (an upper bound from CPU time, not a measurement).",
@@ -278,11 +288,11 @@ def main(argv=None) -> int:
         f"{warm['load1_before'].min():.2f} to {warm[['load1_before', 'load1_after']].max().max():.2f} "
         "(it counts this benchmark's own processes too). Every run is in grid.csv.",
         "",
-        "| run | workers | wall (s) | rate | per CPU second | other cores busy | load before | load after |",
-        "|---|---:|---:|---:|---:|---:|---:|---:|",
+        "| run | workers | table | wall (s) | rate | per CPU second | other cores busy | load before | load after |",
+        "|---|---:|---|---:|---:|---:|---:|---:|---:|",
     ]
     for _, r in df.iterrows():
-        lines.append(f"| {r['run']} | {r['backend']} x{r['n_jobs']} | {r['wall_s']:.2f} | {r['rate']:.0f} | "
+        lines.append(f"| {r['run']} | {r['backend']} x{r['n_jobs']} | {r['table']} | {r['wall_s']:.2f} | {r['rate']:.0f} | "
                      f"{r['rate_per_cpu_s']:.0f} | {r['other_cores_busy']:.2f} | "
                      f"{r['load1_before']:.2f} | {r['load1_after']:.2f} |")
     if client is not None or large is not None:

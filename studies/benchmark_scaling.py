@@ -12,11 +12,14 @@ each swept with the others at the default problem's values (r = 6, nf = 200, one
 100 designs per call), with log-log slopes fitted by least squares. The kernel's cost model
 is in ``truckride.kernel``'s docstring: linear in nf, designs and speeds (plus a fixed cost per
 call), and between r^1 and r^3 in r (the E y product dominates below r = 8, the LU above). The reference vehicle has 14 non-tyre elements, so the r sweep calls the kernel
-directly on random, well-conditioned matrices of the evaluator's shapes (the kernel has no
-data-dependent branches, so its time does not depend on the values).
+directly on random, well-conditioned matrices of the evaluator's shapes (diagonally dominant,
+so that, as for real designs, no row exchange is needed: the kernel's only data-dependent
+branch skips them; otherwise its time does not depend on the values).
 
 Each point is timed ``--rounds`` times, the sweep's points alternating within a round;
-the table gives the median and the range. BLAS on one thread.
+the table gives the median and the range of the CPU time of the timing thread
+(``time.thread_time``, which waits for a core on the shared machine do not inflate). BLAS on
+one thread.
 Usage: ``python studies/benchmark_scaling.py [--quick] [--out DIR]``.
 """
 from __future__ import annotations
@@ -56,14 +59,14 @@ def _designs(ev: RideEvaluator, n: int, seed: int = 0):
 
 
 def _timer(fn, min_time: float = 0.02) -> float:
-    """Seconds per call: enough calls to fill ``min_time``."""
+    """CPU seconds per call: enough calls to fill ``min_time``."""
     fn()
     n, t = 1, 0.0
     while True:
-        t0 = time.perf_counter()
+        t0 = time.thread_time()
         for _ in range(n):
             fn()
-        t = time.perf_counter() - t0
+        t = time.thread_time() - t0
         if t >= min_time:
             return t / n
         n *= 2
@@ -94,6 +97,12 @@ def _fit(x, t) -> float:
     return float(np.polyfit(np.log(x), np.log(t), 1)[0])
 
 
+def default_out(quick: bool) -> Path:
+    """The results folder: ``results/<name>``, or under ``results/_scratch/`` for ``--quick``, so
+    that a quick run never overwrites the committed results."""
+    return ROOT / "results" / ("_scratch" if quick else "") / "benchmarks"
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="one round, fewer points")
@@ -104,7 +113,7 @@ def main(argv=None) -> int:
     if not kernel.available():
         print("numba is not installed: nothing to measure", file=sys.stderr)
         return 1
-    out = args.out or ROOT / "results" / ("_scratch/benchmarks" if args.quick else "benchmarks")
+    out = args.out or default_out(args.quick)
     out.mkdir(parents=True, exist_ok=True)
     rounds = args.rounds or (1 if args.quick else 5)
     t_start = time.perf_counter()
@@ -151,8 +160,8 @@ def main(argv=None) -> int:
     cmd = "python studies/benchmark_scaling.py" + (" " + " ".join(sys.argv[1:]) if argv is None and sys.argv[1:] else "")
     lines = ["# Evaluator scaling (compiled kernel)", "",
              f"Command: `{cmd}`. {rounds} round(s); 1-minute load average {load_start[0]:.2f} at the start, "
-             f"{os.getloadavg()[0]:.2f} at the end (2 shared cores: absolute times are upper bounds; the slopes "
-             "come from points measured side by side). BLAS on one thread. Defaults when not swept: r = 6, "
+             f"{os.getloadavg()[0]:.2f} at the end (2 shared cores). Times are CPU time of the timing thread; the "
+             "slopes come from points measured side by side. BLAS on one thread. Defaults when not swept: r = 6, "
              "200 frequencies, one scenario, 100 designs per call. Cost model: `truckride.kernel` docstring.", ""]
     slopes = {}
     for sweep in sweeps:
@@ -168,7 +177,7 @@ def main(argv=None) -> int:
         lines += [f"## Time against {sweep}", "",
                   f"Fitted log-log slope of the time per call: **{slope:.2f}** over the whole range, "
                   f"{slope_hi:.2f} over its upper half.", "",
-                  "| x | ms per call, median | range (ms) | us per design-scenario |", "|---:|---:|---:|---:|"]
+                  "| x | CPU ms per call, median | range (ms) | CPU us per design-scenario |", "|---:|---:|---:|---:|"]
         for xv in med.index:
             lines.append(f"| {xv} | {med[xv] * 1e3:.3f} | {lo[xv] * 1e3:.3f}-{hi[xv] * 1e3:.3f} | {per[xv]:.1f} |")
         lines.append("")
@@ -179,8 +188,8 @@ def main(argv=None) -> int:
               f"{r_flops[6] / 1e3:.0f} (r = 6) to {r_flops[20] / 1e3:.0f} (r = 20) per design-scenario "
               f"(`truckride.kernel.flop_count`: log-log slope {_fit([1, 6, 20], list(r_flops.values())):.2f}); "
               "the E y product (8 n_out r flops per frequency) dominates while r^2 < 3 n_out (r < 8 for "
-              "24 outputs), the LU's 8 r^3 / 3 beyond, and the lane-by-lane row exchanges add time of "
-              "order r^3 that the flop count leaves out.",
+              "24 outputs), the LU's 8 r^3 / 3 beyond; lane-by-lane row exchanges, where a frequency needs "
+              "one, add time of order r^3 that the flop count leaves out.",
               "* Extra roads at the same speed cost only the weighted sums over frequency.", ""]
     (out / "scaling.md").write_text("\n".join(lines))
     write_json(out / "scaling.provenance.json", provenance(

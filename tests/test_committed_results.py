@@ -25,7 +25,7 @@ STUDY_FILES = {"default_study": "studies/default_study.toml", "payload_eu_study"
                "robust_study": "studies/robust_study.toml"}
 SCRIPTS = {"reproduce_paper": ["reproduce_paper"], "spivey_grid": ["spivey_grid"],
            "placement_then_ride": ["placement_then_ride"], "optimise_casadi": ["optimise_casadi"],
-           "benchmarks": ["benchmark_evaluator", "benchmark_grid"]}
+           "benchmarks": ["benchmark_evaluator", "benchmark_scaling", "benchmark_grid"]}
 #: Written by a run but not compared: figures follow the content (a front with no trade-off is
 #: not drawn), grid chunks are working files; in benchmarks/, the mutation report (`make
 #: mutation`, an hour) and the UQ benchmark (`studies/benchmark_uq.py`, minutes) have producers

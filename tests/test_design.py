@@ -189,8 +189,8 @@ def test_evaluate_batch_blocks_do_not_change_the_table():
     X = p.lower + rng.random((20, len(p.names))) * (p.upper - p.lower)
     one = p.evaluate_batch(X)
     blocks = p.evaluate_batch(X, chunk=7)
-    assert list(blocks.columns) == list(one.columns)
-    assert blocks["binding"].dtype == object and blocks["feasible"].dtype == bool
+    assert list(blocks.columns) == list(one.columns) and (blocks.dtypes == one.dtypes).all()
+    assert all(isinstance(b, str) for b in blocks["binding"]) and blocks["feasible"].dtype == bool
     assert (one.drop(columns=["binding", "feasible"]).dtypes == np.float64).all()
     singles = [p.evaluate(x) for x in X[:3]]
     num = [c for c in one.columns if c not in ("binding", "feasible")]

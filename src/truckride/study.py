@@ -11,6 +11,10 @@ the grid's chunk manifest, and updates ``study.json`` after every stage, so an i
 leaves a readable partial report; a rerun of the same configuration resumes the grid from its
 chunks, and a different configuration is refused unless ``restart`` is given.
 
+``[verification]`` simulates the baseline and the chosen design in the time domain with the
+vehicle's nonlinear elements, over every scenario road and a standard set of events: see
+:mod:`truckride.verification`.
+
 ``[mission]``, ``[uncertainty]``, ``[search.robust]``, ``[sensitivity]`` describe a driver's day
 (daily exposure; optionally the objective), uncertain parameters, the robust NLP over their
 sample and global sensitivity: see :mod:`truckride.uq`.
@@ -588,6 +592,12 @@ def _run(cfg, problem, out: Path, quick: bool, progress: bool, verbose: bool, re
     designs = {"baseline": baseline["x"], "chosen": chosen["x"]}
     _details(problem, designs, out)
     stages["details"] = {"status": "done", "wall_time_s": time.perf_counter() - t0}
+    save()
+
+    # Verification in the time domain with the nonlinear elements (truckride.verification).
+    from truckride.verification import run_stage
+    stages["verification"] = run_stage(problem, designs, cfg.get("verification"), out / "verification",
+                                       quick=quick, progress=progress)
     wall = time.perf_counter() - t_start
     save()
     write_provenance(out, config=cfg, wall_time_s=wall, study=name, quick=quick,

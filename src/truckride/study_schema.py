@@ -313,12 +313,14 @@ _EXTENSIONS_LOADED = False
 
 def _register_extensions() -> None:
     """Register the sections other modules declare (``truckride.uq``: mission, uncertainty,
-    robust search, sensitivity) on first use, so that importing the schema stays light."""
+    robust search, sensitivity; ``truckride.verification``: the time-domain check) on first
+    use, so that importing the schema stays light."""
     global _EXTENSIONS_LOADED
     if not _EXTENSIONS_LOADED:
         _EXTENSIONS_LOADED = True
-        from truckride import uq
+        from truckride import uq, verification
         uq.register_sections()
+        verification.register_sections()
 
 
 def validate(raw: dict, where: str = "") -> dict[str, Any]:

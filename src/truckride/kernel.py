@@ -11,7 +11,8 @@ so that every loop runs on SIMD vectors of frequencies, real and imaginary parts
 the mean squares accumulated at once (H is never stored).
 
 The factorisation is Gaussian elimination with partial pivoting (Golub and Van Loan, Matrix
-Computations, 4th ed., alg. 3.4.1), the row exchanges done lane by lane with selects; the
+Computations, 4th ed., alg. 3.4.1), the row exchanges done lane by lane with selects (and
+skipped at a step where no frequency needs one, the usual case for I + Delta G); the
 pivot is the entry of largest |z|^2 (LAPACK's zgetrf uses |Re z| + |Im z|; the two may pick
 different rows on near-ties, which changes only rounding). Results agree with the NumPy path
 to rounding (tests/test_response.py).

@@ -61,9 +61,10 @@ CHUNK_SECONDS = 1.5
 MIN_CHUNKS = 16
 #: Refuse grids that would not fit comfortably in memory.
 MAX_DESIGNS = 5_000_000
-#: Larger tables are saved as ``table.npz`` (exact, about 1 kB per design) instead of
-#: ``table.csv``: a CSV of a million designs x 100 columns is 2 GB and minutes of formatting.
+#: Larger tables are saved as ``table.npz`` (exact, about 2 kB per design) instead of
+#: ``table.csv``: a CSV of a million designs x 240 columns is 4 GB and an hour of formatting.
 CSV_MAX_DESIGNS = 200_000
+#: ``run_grid(table_format=...)``: "auto" is CSV up to ``CSV_MAX_DESIGNS`` designs.
 TABLE_FORMATS = ("auto", "csv", "npz")
 #: 2: chunks as .npz (format 1 wrote CSV chunks; such folders need restart=True).
 MANIFEST_FORMAT = 2
@@ -228,8 +229,8 @@ def chunk_bytes(problem, start: int, X: np.ndarray, varied=None, csv_rows: bool 
         The ``varied`` column of a one-at-a-time grid.
     csv_rows : bool
         Also store the chunk's rows as ``table.csv`` text (:func:`csv_text`): formatting
-        floats as text costs about as much as evaluating them, so it is done here, in parallel,
-        and ``GridResult.save`` only joins the texts.
+        floats as text costs several times more than evaluating them, so it is done here, in
+        parallel, and ``GridResult.save`` only joins the texts.
     """
     df = evaluate_chunk(problem, start, X)
     if varied is not None:

@@ -28,9 +28,9 @@ SCRIPTS = {"reproduce_paper": ["reproduce_paper"], "spivey_grid": ["spivey_grid"
            "benchmarks": ["benchmark_evaluator", "benchmark_scaling", "benchmark_grid"]}
 #: Written by a run but not compared: figures follow the content (a front with no trade-off is
 #: not drawn), grid chunks are working files; in benchmarks/, the mutation report (`make
-#: mutation`, an hour) and the UQ benchmark (`studies/benchmark_uq.py`, minutes) have producers
-#: too slow to rerun in a test.
-SKIP = re.compile(r"(^|/)(figures|chunks)/|^(mutation|uq)\.")
+#: mutation`, an hour), the UQ benchmark (`studies/benchmark_uq.py`, minutes) and the time-domain
+#: benchmark (`studies/benchmark_timedomain.py`, minutes) have producers too slow to rerun in a test.
+SKIP = re.compile(r"(^|/)(figures|chunks)/|^(mutation|uq|timedomain)\.")
 
 
 def _make_results_recipe() -> str:

@@ -39,7 +39,9 @@ results: $(STAMP)
 	$(BIN)/python studies/optimise_casadi.py
 	$(BIN)/python studies/benchmark_evaluator.py
 	$(BIN)/python studies/benchmark_layouts.py
-	$(BIN)/python studies/benchmark_grid.py
+	$(BIN)/python studies/benchmark_scaling.py
+	$(BIN)/python studies/benchmark_grid.py --dask
+	$(BIN)/python studies/benchmark_timedomain.py
 	$(BIN)/python studies/benchmark_uq.py
 
 # Mutation testing (mutmut 3), not part of CI: 4-30 min per module on this shared 2-core machine

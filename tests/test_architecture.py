@@ -5,7 +5,7 @@ from pathlib import Path
 import pytest
 
 SRC = Path(__file__).resolve().parents[1] / "src" / "truckride"
-PHYSICS = ("vehicle", "model", "road", "iso2631", "response", "timedomain", "limits", "exposure",
+PHYSICS = ("vehicle", "model", "road", "iso2631", "response", "kernel", "timedomain", "limits", "exposure",
            "uncertainty", "nonlinear", "profiles")
 FORBIDDEN = {"joblib", "casadi", "cvxpy", "matplotlib", "dask", "distributed"}
 

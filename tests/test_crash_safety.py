@@ -3,7 +3,7 @@
 Each test damages a run the way a crash or a user would (a process killed in the middle of
 writing a chunk, a chunk file deleted, a stale or broken manifest, a last chunk that is only
 partly full) and checks that the resumed table equals an uninterrupted run bit for bit
-(floats pass through the chunk CSVs at 17 significant digits, so equality is exact).
+(floats pass through the binary ``.npz`` chunk files unchanged, so equality is exact).
 """
 import json
 import subprocess
@@ -29,8 +29,8 @@ CONFIG = {
 N_DESIGNS = 18
 
 #: Runs a grid in a child process that SIGKILLs itself half-way through writing one chunk:
-#: whatever file the chunk's text goes to first (a temporary file or the chunk itself) gets
-#: the first half of the text, flushed to disk, and the process dies.
+#: whatever file the chunk's bytes go to first (a temporary file or the chunk itself) gets
+#: the first half of the data, flushed to disk, and the process dies.
 HALF_WRITE_SCRIPT = r"""
 import builtins, io, json, os, signal, sys
 from pathlib import Path
@@ -43,8 +43,8 @@ real_open = io.open
 class HalfWriter:
     def __init__(self, f):
         self.f = f
-    def write(self, text):
-        self.f.write(text[: len(text) // 2])
+    def write(self, data):
+        self.f.write(data[: len(data) // 2])
         self.f.flush()
         os.fsync(self.f.fileno())
         os.kill(os.getpid(), signal.SIGKILL)
@@ -94,7 +94,7 @@ def test_write_interrupted_half_way_leaves_no_truncated_chunk(problem, clean, tm
     out = tmp_path / "run"
     _crash_half_way(tmp_path, out, "chunk-00003", 2)
     chunks = out / "chunks"
-    assert sorted(p.name for p in chunks.glob("chunk-*.csv")) == [f"chunk-{i:05d}.csv" for i in range(3)]
+    assert sorted(p.name for p in chunks.glob("chunk-*.npz")) == [f"chunk-{i:05d}.npz" for i in range(3)]
     resumed = run_grid(problem, out, chunk_size=2, progress=False)
     assert resumed.chunks_skipped == 3 and resumed.chunks_evaluated == 6
     pd.testing.assert_frame_equal(resumed.table, clean.table, check_exact=True)
@@ -120,13 +120,13 @@ def test_middle_chunk_deleted_is_recomputed_alone(problem, clean, tmp_path):
     remain, but the missing one is chunk 4, not chunk 8. Only it is evaluated again."""
     out = tmp_path / "run"
     run_grid(problem, out, chunk_size=2, progress=False)
-    (out / "chunks" / "chunk-00004.csv").unlink()
+    (out / "chunks" / "chunk-00004.npz").unlink()
     resumed = run_grid(problem, out, chunk_size=2, progress=False)
     assert resumed.chunks_evaluated == 1 and resumed.chunks_skipped == 8
     pd.testing.assert_frame_equal(resumed.table, clean.table, check_exact=True)
     # Two gaps, the first and the last chunk.
     for i in (0, 8):
-        (out / "chunks" / f"chunk-{i:05d}.csv").unlink()
+        (out / "chunks" / f"chunk-{i:05d}.npz").unlink()
     resumed = run_grid(problem, out, chunk_size=2, progress=False)
     assert resumed.chunks_evaluated == 2 and resumed.chunks_skipped == 7
     pd.testing.assert_frame_equal(resumed.table, clean.table, check_exact=True)
@@ -145,7 +145,7 @@ def test_grid_size_not_a_multiple_of_the_chunk_size(problem, clean, tmp_path, ch
     resumed = run_grid(problem, out, chunk_size=chunk_size, progress=False)
     assert resumed.chunks_evaluated == 1 and resumed.chunks_skipped == n_chunks - 1
     assert len(resumed.table) == N_DESIGNS
-    assert len(read_table(out / "chunks" / f"chunk-{n_chunks - 1:05d}.csv")) == N_DESIGNS - (n_chunks - 1) * chunk_size
+    assert len(read_table(out / "chunks" / f"chunk-{n_chunks - 1:05d}.npz")) == N_DESIGNS - (n_chunks - 1) * chunk_size
     same = run_grid(problem, tmp_path / "same", chunk_size=chunk_size, progress=False)
     pd.testing.assert_frame_equal(resumed.table, same.table, check_exact=True)
     # Other chunkings agree to rounding: a chunk of one design takes another summation order

@@ -13,8 +13,8 @@ import pytest
 
 from truckride.design import DesignProblem, Scenario, Variable
 from truckride.errors import ParameterError
-from truckride.grid import (ChunkMismatchError, GridResult, grid_designs, non_dominated,
-                            non_dominated_mask, pick_best, read_table, run_grid)
+from truckride.grid import (ChunkMismatchError, GridResult, chunk_text, csv_text, grid_designs,
+                            non_dominated, non_dominated_mask, pick_best, read_table, run_grid)
 from truckride.vehicle import Vehicle
 
 # A small problem: three variables, one scenario; bounds as factors of the reference vehicle.
@@ -218,16 +218,18 @@ def test_killed_run_resumes_to_the_uninterrupted_table(problem, tmp_path):
     proc = subprocess.Popen([sys.executable, str(script), str(out), json.dumps(CONFIG)],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE)
     try:
-        deadline = time.monotonic() + 60
-        while len(list(chunks.glob("chunk-*.csv"))) < 4:
+        # A guard against a hung run, not a timing: start-up (imports, the kernel's cache) can
+        # take a minute on a loaded machine.
+        deadline = time.monotonic() + 300
+        while len(list(chunks.glob("chunk-*.npz"))) < 4:
             assert proc.poll() is None, proc.communicate()
-            assert time.monotonic() < deadline, "no chunks written within 60 s"
+            assert time.monotonic() < deadline, "no chunks written within 300 s"
             time.sleep(0.01)
         os.kill(proc.pid, signal.SIGKILL)
     finally:
         proc.wait()
     assert proc.returncode == -signal.SIGKILL
-    done = len(list(chunks.glob("chunk-*.csv")))
+    done = len(list(chunks.glob("chunk-*.npz")))
     n = 3 * 4 * 3                                    # one design per chunk
     assert 4 <= done < n
 
@@ -251,10 +253,88 @@ def test_variable_levels_one_is_the_midpoint(tmp_path):
     assert res.table["seat.stiffness"].tolist() == pytest.approx([8000.0])
 
 
-def test_table_csv_joined_from_chunks_equals_formatting_the_table(problem, tmp_path):
+def test_table_csv_round_trips_exactly_with_text_columns(problem, tmp_path):
+    """table.csv (shortest round-trip repr) reads back bit for bit, text columns included, and
+    holds the table as it is when saved, not as the chunks were."""
     res = run_grid(problem, tmp_path / "run", method="oat", chunk_size=3, progress=False)
-    joined = (tmp_path / "run" / "table.csv").read_text()
-    assert joined == res.table.to_csv(index=False, float_format="%.17g")
-    res.table.loc[0, "objective"] = -1.0            # a changed table is formatted afresh
+    # Joined from the rows the workers formatted into the chunks: the same text as formatting
+    # the assembled table afresh.
+    assert all(chunk_text(p.read_bytes()) for p in (tmp_path / "run" / "chunks").glob("chunk-*.npz"))
+    assert (tmp_path / "run" / "table.csv").read_text() == csv_text(res.table)
+    back = read_table(tmp_path / "run" / "table.csv")
+    pd.testing.assert_frame_equal(back, res.table.reset_index(drop=True), check_exact=True)
+    assert list(back["varied"][:2]) == ["base", problem.names[0]]
+    res.table.loc[0, "objective"] = -1.0
     res.save(tmp_path / "changed")
     assert read_table(tmp_path / "changed" / "table.csv")["objective"].iloc[0] == -1.0
+
+
+def test_large_tables_are_saved_as_npz(full, tmp_path, monkeypatch):
+    import truckride.grid as grid_mod
+    monkeypatch.setattr(grid_mod, "CSV_MAX_DESIGNS", 10)
+    full.save(tmp_path)
+    assert not (tmp_path / "table.csv").exists()
+    back = read_table(tmp_path / "table.npz")
+    pd.testing.assert_frame_equal(back, full.table.reset_index(drop=True), check_exact=True)
+
+
+def test_old_csv_chunks_need_restart(problem, tmp_path):
+    """A chunk folder of the earlier CSV format is not mixed with binary chunks."""
+    chunks = tmp_path / "chunks"
+    chunks.mkdir()
+    (chunks / "chunk-00000.csv").write_text("design\n0\n")
+    with pytest.raises(ChunkMismatchError, match="restart=True"):
+        run_grid(problem, tmp_path, progress=False)
+    res = run_grid(problem, tmp_path, progress=False, restart=True)
+    assert res.chunks_evaluated > 0 and not list(chunks.glob("*.csv"))
+
+
+def test_dask_worker_killed_mid_grid_gives_the_uninterrupted_table(problem, tmp_path):
+    """SIGKILL one of two dask workers while the grid runs: the scheduler reruns its tasks
+    elsewhere (the nanny restarts it), finished chunks stay on disk, and the table equals an
+    uninterrupted sequential run bit for bit."""
+    distributed = pytest.importorskip("distributed")
+    import threading
+
+    levels = {"seat.damping": 6}                    # 54 designs, one per chunk
+    clean = run_grid(problem, tmp_path / "clean", levels=levels, chunk_size=1, progress=False)
+    out = tmp_path / "dask"
+    chunks = out / "chunks"
+    killed = {}
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                  dashboard_address=None) as cluster, distributed.Client(cluster) as client:
+        client.run(lambda: problem.evaluate_batch(problem.baseline()[None]))  # warm: compile, import
+        pids = client.run(os.getpid)
+
+        def kill_one():
+            deadline = time.monotonic() + 300
+            while len(list(chunks.glob("chunk-*.npz"))) < 3 and time.monotonic() < deadline:
+                time.sleep(0.005)
+            address, pid = sorted(pids.items())[0]
+            killed["done_before"] = len(list(chunks.glob("chunk-*.npz")))
+            os.kill(pid, signal.SIGKILL)
+            killed["pid"] = pid
+
+        watcher = threading.Thread(target=kill_one)
+        watcher.start()
+        res = run_grid(problem, out, levels=levels, client=client, chunk_size=1, progress=False)
+        watcher.join()
+        new_pids = set(client.run(os.getpid).values())
+    n = len(clean.table)
+    assert "pid" in killed and killed["pid"] not in new_pids           # the worker did die
+    assert 3 <= killed["done_before"] < n, killed                       # mid-grid
+    assert res.chunks_evaluated == n
+    pd.testing.assert_frame_equal(res.table, clean.table, check_exact=True)
+
+
+def test_table_format_npz_holds_the_same_table(problem, full, tmp_path):
+    """table_format="npz" saves table.npz and no table.csv; it reads back as the CSV run's
+    table bit for bit (both paths are exact), and an unknown format is refused by name."""
+    res = run_grid(problem, tmp_path / "npz", progress=False, table_format="npz")
+    assert (tmp_path / "npz" / "table.npz").exists() and not (tmp_path / "npz" / "table.csv").exists()
+    assert not any(chunk_text(p.read_bytes()) for p in (tmp_path / "npz" / "chunks").glob("chunk-*.npz"))
+    pd.testing.assert_frame_equal(read_table(tmp_path / "npz" / "table.npz"), full.table.reset_index(drop=True),
+                                  check_exact=True)
+    pd.testing.assert_frame_equal(res.table, full.table, check_exact=True)
+    with pytest.raises(ParameterError, match="table_format"):
+        run_grid(problem, tmp_path / "bad", progress=False, table_format="xlsx")

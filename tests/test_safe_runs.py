@@ -171,22 +171,20 @@ def _alive(pid: int) -> bool:
     return state not in ("Z", "X")
 
 
-NLP_STUDY = """
-[study]
-name = "long_nlp"
-[load_cases]
-laden = "reference"
-[[scenarios]]
-road = "smooth-highway"
-speed_kmh = 60.0
-[search.grid]
-enabled = false
-[search.nlp]
-n_starts = 4
-max_iter = 3000
-n_jobs = 2
-[search.pareto]
-enabled = false
+#: The NLP stage of a study runs its starts on threads of the study's process (nothing to
+#: orphan); the loky worker processes of ``workers="processes"`` are the ones that must end
+#: with their parent, so this run asks for them, holding the folder's lock like a study.
+NLP_SCRIPT = """
+import sys
+from truckride.design import DesignProblem
+from truckride.nlp import optimise
+from truckride.runlock import RunLock
+
+with RunLock(sys.argv[1]):
+    problem = DesignProblem.from_config({
+        "load_cases": {"laden": "reference"},
+        "scenarios": [{"road": "smooth-highway", "speed_kmh": 60.0, "load_case": "laden"}]})
+    optimise(problem, n_starts=4, max_iter=3000, n_jobs=2, workers="processes")
 """
 
 
@@ -204,12 +202,12 @@ def _loky_workers(pid: int) -> list[int]:
 
 
 def _start_nlp_run(tmp_path):
-    study = tmp_path / "nlp.toml"
-    study.write_text(NLP_STUDY)
+    script = tmp_path / "nlp.py"
+    script.write_text(NLP_SCRIPT)
     out = tmp_path / "out"
-    proc = subprocess.Popen([sys.executable, "-m", "truckride.cli", "study", "run", str(study), "--out", str(out),
-                             "--yes", "--no-progress"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                            env=_env())
+    out.mkdir()
+    proc = subprocess.Popen([sys.executable, str(script), str(out)], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, env=_env())
     deadline = time.monotonic() + 240
     while time.monotonic() < deadline:
         # Two workers set up (each with its watcher process) and busy building or solving.
@@ -232,7 +230,7 @@ def _start_long_run(tmp_path):
                             env=_env())
     deadline = time.monotonic() + 240
     while time.monotonic() < deadline:     # wait until the workers have finished a chunk
-        if list((out / "grid" / "chunks").glob("chunk-*.csv")) and len(_children(proc.pid)) >= 2:
+        if list((out / "grid" / "chunks").glob("chunk-*.npz")) and len(_children(proc.pid)) >= 2:
             return proc, out
         assert proc.poll() is None, proc.communicate()
         time.sleep(0.2)
@@ -263,7 +261,7 @@ def test_sigterm_ends_the_run_like_ctrl_c(tmp_path):
     assert "terminated (finished work is kept; rerun to resume)" in err and "Traceback" not in err
     assert _wait_gone(workers, 5) == []
     assert not (out / LOCK_NAME).exists()
-    assert list((out / "grid" / "chunks").glob("chunk-*.csv"))         # finished chunks are kept
+    assert list((out / "grid" / "chunks").glob("chunk-*.npz"))         # finished chunks are kept
 
 
 @pytest.mark.parametrize("stage", ["grid", "nlp"])

@@ -3,7 +3,8 @@
 ``run_grid`` enumerates designs over the levels of a :class:`~truckride.design.DesignProblem`'s
 variables, evaluates them in chunks with ``joblib.Parallel`` (local processes, or a
 dask.distributed cluster when a ``Client`` is given) and checkpoints every finished chunk to
-``<out_dir>/chunks/``, so an interrupted study resumes where it stopped. The result holds the
+``<out_dir>/chunks/`` (binary ``.npz`` files, exact, written as each chunk ends), so an
+interrupted study resumes where it stopped; ``docs/cluster.md`` covers cluster runs. The result holds the
 whole table, the best design, the non-dominated set and the baseline, and saves them with
 their provenance.
 
@@ -20,6 +21,7 @@ Examples
 from __future__ import annotations
 
 import dataclasses
+import csv
 import hashlib
 import io
 import itertools
@@ -45,20 +47,27 @@ from truckride.runlock import loky_config, to_csv_atomic, write_text_atomic
 from truckride.vehicle import Vehicle
 
 METHODS = ("full", "oat")
-#: 17 significant digits: every float64 reads back bit for bit.
+#: Float format of the small CSV files (non-dominated set); ``table.csv`` is written with
+#: Python's shortest round-trip repr instead, which also reads back bit for bit and is faster.
 FLOAT_FORMAT = "%.17g"
 #: Quantities the non-dominated set is taken over (all minimised).
 NON_DOMINATED_COLUMNS = ("objective", "fifth_wheel_stroke_rms", "coupling_height_change", "aw.components", "dlc_max")
-#: Designs x scenarios one core evaluates per second (measured, results/benchmarks/grid.md);
-#: only sizes the default chunks, so it need not be exact.
-NOMINAL_RATE = 4000.0
+#: Designs x scenarios one core evaluates per second, about the compiled kernel's rate on a
+#: quiet core (results/benchmarks/grid.md); only sizes the default chunks, so it need not be exact.
+NOMINAL_RATE = 20000.0
 #: Work per default chunk: long enough that dispatch costs little, short enough to checkpoint often.
 CHUNK_SECONDS = 1.5
 #: Small grids are still split into this many chunks so that every worker gets some.
 MIN_CHUNKS = 16
 #: Refuse grids that would not fit comfortably in memory.
 MAX_DESIGNS = 5_000_000
-MANIFEST_FORMAT = 1
+#: Larger tables are saved as ``table.npz`` (exact, about 2 kB per design) instead of
+#: ``table.csv``: a CSV of a million designs x 240 columns is 4 GB and an hour of formatting.
+CSV_MAX_DESIGNS = 200_000
+#: ``run_grid(table_format=...)``: "auto" is CSV up to ``CSV_MAX_DESIGNS`` designs.
+TABLE_FORMATS = ("auto", "csv", "npz")
+#: 2: chunks as .npz (format 1 wrote CSV chunks; such folders need restart=True).
+MANIFEST_FORMAT = 2
 
 
 class ChunkMismatchError(TruckrideError):
@@ -208,38 +217,119 @@ def evaluate_chunk(problem, start: int, X: np.ndarray) -> pd.DataFrame:
     return df
 
 
-def chunk_csv(problem, start: int, X: np.ndarray, varied=None) -> tuple[int, str]:
-    """:func:`evaluate_chunk` as CSV text (the chunk file's content), with its ``start``.
+def chunk_bytes(problem, start: int, X: np.ndarray, varied=None, csv_rows: bool = False) -> tuple[int, bytes]:
+    """:func:`evaluate_chunk` as the bytes of its chunk file (``.npz``), with its ``start``.
 
-    Formatting in the worker keeps the main process, which only writes and parses the text,
-    from becoming the bottleneck; the text also travels to a remote dask client unchanged.
+    Binary columns cost a memory copy to write and read; the bytes also travel to a remote
+    dask client unchanged, and every table, fresh or resumed, is parsed from the same bytes.
 
     Parameters
     ----------
     varied : sequence of str, optional
         The ``varied`` column of a one-at-a-time grid.
+    csv_rows : bool
+        Also store the chunk's rows as ``table.csv`` text (:func:`csv_text`): formatting
+        floats as text costs several times more than evaluating them, so it is done here, in
+        parallel, and ``GridResult.save`` only joins the texts.
     """
     df = evaluate_chunk(problem, start, X)
     if varied is not None:
         df.insert(1, "varied", list(varied))
-    return start, df.to_csv(index=False, float_format=FLOAT_FORMAT)
+    return start, frame_bytes(df, csv_text(df, header=False) if csv_rows else None)
+
+
+def csv_text(table: pd.DataFrame, header: bool = True) -> str:
+    """A table as CSV text, every float as its shortest round-trip repr (exact on reading).
+
+    The csv module formats Python floats with repr in C, several times faster than pandas'
+    per-value ``float_format``.
+    """
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    if header:
+        w.writerow(table.columns)
+    w.writerows(zip(*[table[c].tolist() for c in table.columns]))
+    return buf.getvalue()
+
+
+def frame_bytes(df: pd.DataFrame, text: str | None = None) -> bytes:
+    """A table as an uncompressed ``.npz`` (no pickles), with its CSV rows ``text`` if given
+    (see :func:`chunk_text`).
+
+    The float64 columns go into one 2-D array (``floats``, a row per column): a file of a few
+    arrays reads and writes in a memory copy, where an array per column costs a header each
+    (about 0.5 ms per array to parse). Other columns are stored one by one, text as unicode.
+    """
+    columns = list(df.columns)
+    floats = [c for c in columns if df[c].dtype == np.float64]
+    arrays = {"columns": np.array(columns, dtype=str), "float_columns": np.array(floats, dtype=str),
+              "floats": np.ascontiguousarray(df[floats].to_numpy(dtype=np.float64).T)}
+    if text is not None:
+        arrays["csv"] = np.frombuffer(text.encode(), dtype=np.uint8)
+    for j, col in enumerate(columns):
+        if col in floats:
+            continue
+        values = df[col].to_numpy()
+        if values.dtype.kind not in "fiub":
+            values = values.astype(str)
+        arrays[f"c{j}"] = values
+    buf = io.BytesIO()
+    np.savez(buf, **arrays)
+    return buf.getvalue()
+
+
+def chunk_text(data: bytes) -> str | None:
+    """The CSV rows stored in a chunk's bytes by :func:`chunk_bytes`, or None."""
+    with np.load(io.BytesIO(data), allow_pickle=False) as z:
+        return z["csv"].tobytes().decode() if "csv" in z.files else None
+
+
+def frame_from_bytes(data: bytes) -> pd.DataFrame:
+    """Inverse of :func:`frame_bytes`."""
+    with np.load(io.BytesIO(data), allow_pickle=False) as z:
+        columns = z["columns"].tolist()
+        floats = z["float_columns"].tolist()
+        df = pd.DataFrame(z["floats"].T, columns=floats)
+        for j, col in enumerate(columns):
+            if col not in df.columns:
+                values = z[f"c{j}"]
+                df[col] = values.astype(object) if values.dtype.kind == "U" else values
+    return df[columns] if list(df.columns) != columns else df
+
+
+def _table_format(fmt: str, n_designs: int) -> str:
+    if fmt == "auto":
+        return "csv" if n_designs <= CSV_MAX_DESIGNS else "npz"
+    return fmt
 
 
 # ---------------------------------------------------------------------- chunk files
 def _chunk_path(chunk_dir: Path, i: int) -> Path:
-    return chunk_dir / f"chunk-{i:05d}.csv"
+    return chunk_dir / f"chunk-{i:05d}.npz"
 
 
-def _write_text_atomic(text: str, path: Path) -> None:
+def _write_bytes_atomic(data: bytes, path: Path) -> None:
     # A kill mid-write leaves only the temporary file, never a truncated chunk.
     tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(text)
+    tmp.write_bytes(data)
     os.replace(tmp, path)
 
 
 def read_table(path) -> pd.DataFrame:
-    """Read a table written by this module, with metrics and variables as float64."""
+    """Read a table written by this module (``table.csv`` or ``table.npz``), metrics and
+    variables as float64."""
+    path = Path(path)
+    if path.suffix == ".npz":
+        return frame_from_bytes(path.read_bytes())
     return _canonical(pd.read_csv(path))
+
+
+def write_table_csv(table: pd.DataFrame, path) -> None:
+    """Write :func:`csv_text` of a table through a temporary file, so never truncated."""
+    path = Path(path)
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(csv_text(table))
+    os.replace(tmp, path)
 
 
 def _canonical(df: pd.DataFrame) -> pd.DataFrame:
@@ -280,7 +370,8 @@ def _prepare_chunk_dir(chunk_dir: Path, manifest: dict, restart: bool) -> None:
     """Check (or, with ``restart``, clear) the chunk folder and write the manifest."""
     path = chunk_dir / "manifest.json"
     chunk_dir.mkdir(parents=True, exist_ok=True)
-    ours = sorted(chunk_dir.glob("chunk-*.csv")) + sorted(chunk_dir.glob("chunk-*.csv.tmp"))
+    ours = sorted(chunk_dir.glob("chunk-*.npz")) + sorted(chunk_dir.glob("chunk-*.tmp")) \
+        + sorted(chunk_dir.glob("chunk-*.csv"))
     if restart:
         for p in ours:
             p.unlink()
@@ -299,11 +390,11 @@ def _prepare_chunk_dir(chunk_dir: Path, manifest: dict, restart: bool) -> None:
             raise ChunkMismatchError(
                 f"{chunk_dir} holds chunks of a different study ({', '.join(changed)} changed); "
                 "pass restart=True to discard them, or use another out_dir")
-    elif any(p.suffix == ".csv" for p in ours):
+    elif any(p.suffix in (".npz", ".csv") for p in ours):
         raise ChunkMismatchError(
             f"{chunk_dir} holds chunk files but no manifest.json, so they cannot be checked; "
             "pass restart=True to discard them, or use another out_dir")
-    for p in chunk_dir.glob("chunk-*.csv.tmp"):  # left by a killed run
+    for p in chunk_dir.glob("chunk-*.tmp"):  # left by a killed run
         p.unlink()
     if not path.exists():
         tmp = path.with_name(path.name + ".tmp")
@@ -337,8 +428,9 @@ def _dask_client(client):
     return client
 
 
-def _execute(shared: SharedProblem, todo: list, n_jobs: int, client, on_done) -> tuple[str, int]:
-    """Evaluate chunks ``(index, start, X, varied)``, calling ``on_done(index, text)`` as each ends."""
+def _execute(shared: SharedProblem, todo: list, n_jobs: int, client, on_done, csv_rows: bool = False
+             ) -> tuple[str, int]:
+    """Evaluate chunks ``(index, start, X, varied)``, calling ``on_done(index, data)`` as each ends."""
     if client is not None:
         backend, config = "dask", {"client": client, "scatter": [shared]}
         workers = sum(client.ncores().values())
@@ -353,22 +445,22 @@ def _execute(shared: SharedProblem, todo: list, n_jobs: int, client, on_done) ->
     index = {start: i for i, start, _, _ in todo}
     with joblib.parallel_config(backend=backend, n_jobs=n_jobs, **config):
         parallel = joblib.Parallel(return_as="generator_unordered", batch_size=1)
-        tasks = (joblib.delayed(chunk_csv)(shared, start, X, varied) for _, start, X, varied in todo)
-        for start, text in parallel(tasks):
-            on_done(index[start], text)
+        tasks = (joblib.delayed(chunk_bytes)(shared, start, X, varied, csv_rows) for _, start, X, varied in todo)
+        for start, data in parallel(tasks):
+            on_done(index[start], data)
     return backend, workers
 
 
 def run_grid(problem: DesignProblem, out_dir, method: str = "full", levels=None, base=None,
              n_jobs: int = 1, client=None, chunk_size: int | None = None, progress: bool = True,
-             restart: bool = False, tag: str | None = None) -> GridResult:
+             restart: bool = False, tag: str | None = None, table_format: str = "auto") -> GridResult:
     """Evaluate a grid of designs, checkpointing chunks, and save the results in ``out_dir``.
 
     Parameters
     ----------
     problem : DesignProblem
     out_dir : str or Path
-        Receives ``chunks/`` (one CSV per finished chunk and ``manifest.json``) and, at the
+        Receives ``chunks/`` (one ``.npz`` per finished chunk and ``manifest.json``) and, at the
         end, the files of :meth:`GridResult.save`.
     method : {"full", "oat"}
         Full factorial or one at a time (see :func:`grid_designs`).
@@ -391,6 +483,12 @@ def run_grid(problem: DesignProblem, out_dir, method: str = "full", levels=None,
     tag : str, optional
         Recorded in the chunk manifest and compared like the rest of it (a study passes the
         hash of its whole configuration, so chunks of another configuration are never reused).
+    table_format : {"auto", "csv", "npz"}
+        How the table is saved: ``table.csv`` (text, shortest round-trip repr, exact) or
+        ``table.npz`` (binary, exact; :func:`read_table` reads both). Formatting a float as text
+        costs about 3 us, several times its share of the evaluation (243 columns of the
+        default problem: 0.7 ms per design against 0.1 ms to evaluate it on three scenarios),
+        so large tables are binary; "auto": CSV up to ``CSV_MAX_DESIGNS`` designs.
 
     Returns
     -------
@@ -398,6 +496,8 @@ def run_grid(problem: DesignProblem, out_dir, method: str = "full", levels=None,
         The table is the same for every backend and n_jobs, and for a resumed run.
     """
     t0 = time.perf_counter()
+    if table_format not in TABLE_FORMATS:
+        raise ParameterError("table_format", table_format, f"must be one of {', '.join(TABLE_FORMATS)}")
     if not isinstance(problem, DesignProblem):
         raise ParameterError("problem", type(problem).__name__, "must be a DesignProblem")
     n_workers = _check_n_jobs(n_jobs)
@@ -423,7 +523,7 @@ def run_grid(problem: DesignProblem, out_dir, method: str = "full", levels=None,
     todo = []
     for i, path in enumerate(paths):
         if path.exists():
-            frames[i] = read_table(path)
+            frames[i] = frame_from_bytes(path.read_bytes())
         else:
             lo, hi = i * chunk_size, (i + 1) * chunk_size
             todo.append((i, lo, X[lo:hi], None if varied is None else varied[lo:hi]))
@@ -431,15 +531,16 @@ def run_grid(problem: DesignProblem, out_dir, method: str = "full", levels=None,
     bar = tqdm(total=n_chunks, initial=skipped, unit="chunk", desc=f"grid ({method}, {n} designs)",
                disable=not progress)
 
-    def on_done(i, text):
-        _write_text_atomic(text, paths[i])
-        # Parsed from the same text as a resumed run reads from disk: identical tables either way.
-        frames[i] = _canonical(pd.read_csv(io.StringIO(text)))
+    def on_done(i, data):
+        _write_bytes_atomic(data, paths[i])
+        # Parsed from the same bytes as a resumed run reads from disk: identical tables either way.
+        frames[i] = frame_from_bytes(data)
         bar.update(1)
 
     t1 = time.perf_counter()
     try:
-        backend, workers = _execute(SharedProblem(problem), todo, n_workers, client, on_done)
+        backend, workers = _execute(SharedProblem(problem), todo, n_workers, client, on_done,
+                                    csv_rows=_table_format(table_format, n) == "csv")
     finally:
         bar.close()
     t2 = time.perf_counter()
@@ -455,7 +556,7 @@ def run_grid(problem: DesignProblem, out_dir, method: str = "full", levels=None,
     result = GridResult(problem=problem, table=table, baseline=baseline, method=method,
                         levels=level_counts(problem, levels), backend=backend, n_jobs=n_jobs,
                         workers=workers, chunk_size=chunk_size, chunks_evaluated=len(todo),
-                        chunks_skipped=skipped)
+                        chunks_skipped=skipped, table_format=table_format)
     result._chunk_files = (_table_fingerprint(result.table), paths)
     t4 = time.perf_counter()
     result.timings.update(setup_s=t1 - t0, evaluate_s=t2 - t1, assemble_s=t4 - t2)
@@ -531,6 +632,8 @@ class GridResult:
     chunks_skipped: int
     timings: dict = field(default_factory=dict)
     wall_time_s: float = float("nan")
+    #: "csv", "npz" or "auto" (see :func:`run_grid`).
+    table_format: str = "auto"
     best: pd.Series = field(init=False)
     best_feasible: bool = field(init=False)
     non_dominated: pd.DataFrame = field(init=False)
@@ -614,12 +717,16 @@ class GridResult:
         return "\n".join(lines)
 
     def save(self, out_dir) -> Path:
-        """Write ``table.csv``, ``best.toml``, ``best.json``, ``non_dominated.csv``, ``summary.md``
-        and ``provenance.json`` into ``out_dir``; returns the folder."""
+        """Write ``table.csv`` (or ``table.npz``: ``table_format``), ``best.toml``,
+        ``best.json``, ``non_dominated.csv``, ``summary.md`` and ``provenance.json`` into
+        ``out_dir``; returns the folder. :func:`read_table` reads either table."""
         out = Path(out_dir)
         out.mkdir(parents=True, exist_ok=True)
-        if not self._table_from_chunks(out / "table.csv"):
-            to_csv_atomic(self.table, out / "table.csv", index=False, float_format=FLOAT_FORMAT)
+        if _table_format(self.table_format, self.n_designs) == "csv":
+            if not self._table_from_chunks(out / "table.csv"):
+                write_table_csv(self.table, out / "table.csv")
+        else:
+            _write_bytes_atomic(frame_bytes(self.table), out / "table.npz")
         to_csv_atomic(self.non_dominated, out / "non_dominated.csv", index=False, float_format=FLOAT_FORMAT)
         write_text_atomic(out / "best.toml", self.best_toml)
         write_json(out / "best.json", {
@@ -634,27 +741,22 @@ class GridResult:
                                "chunks_skipped": self.chunks_skipped, "timings_s": self.timings})
         return out
 
-
     def _table_from_chunks(self, path: Path) -> bool:
-        """Write ``table.csv`` by joining the chunk files, if the table is still what they hold.
-
-        The chunks already hold the formatted text, so joining them costs file copies instead of
-        formatting every float again in this one process.
-        """
+        """Write ``table.csv`` by joining the rows the workers formatted into the chunk files,
+        if every chunk holds them and the table is still what the chunks hold."""
         if self._chunk_files is None:
             return False
         fingerprint, paths = self._chunk_files
         if not all(p.exists() for p in paths) or _table_fingerprint(self.table) != fingerprint:
             return False
-        texts = [p.read_text() for p in paths]
-        header = texts[0].split("\n", 1)[0]
-        if any(t.split("\n", 1)[0] != header for t in texts):
+        texts = [chunk_text(p.read_bytes()) for p in paths]
+        if any(t is None for t in texts):
             return False
         tmp = path.with_name(path.name + ".tmp")
         with open(tmp, "w") as f:
-            f.write(texts[0])
-            for t in texts[1:]:
-                f.write(t.split("\n", 1)[1])
+            f.write(csv_text(self.table.iloc[:0]))
+            for t in texts:
+                f.write(t)
         os.replace(tmp, path)
         return True
 

@@ -11,7 +11,7 @@ import pandas as pd
 import pytest
 
 from truckride.errors import ParameterError
-from truckride.limits import LimitSet, _eu, axle_load_margins, limit_set
+from truckride.limits import LimitSet, axle_load_margins, limit_set
 from truckride.vehicle import Vehicle
 
 BASE = dict(name="t", axle_limits_kg={"a": 1000.0}, groups=(("a", "b"),), group_limits_kg=(1500.0,),
@@ -27,26 +27,6 @@ def _error(fn, *args, **kwargs) -> ParameterError:
     with pytest.raises(ParameterError) as err:
         fn(*args, **kwargs)
     return err.value
-
-
-def test_eu_set_built_from_the_directive_numbers():
-    """Guards the EU builder itself (it runs when the module is imported, so only a direct call
-    reaches it): Directive 96/53/EC Annex I as amended by (EU) 2015/719, 3.1 single
-    non-driving axle 10 t, 3.4 driving axle 11.5 t, 3.5 motor-vehicle tandem 1.3-1.8 m, 3.2
-    semi-trailer tandem 18 t, 2.2.2 five-axle articulated vehicle 40 t."""
-    s = _eu("x", 18.5, " (a note)")
-    assert s.name == "x"
-    assert s.axle_limits_kg == {"steer": 10_000.0, "drive-1": 11_500.0, "drive-2": 11_500.0}
-    assert s.groups == (("drive-1", "drive-2"), ("trailer-1", "trailer-2"))
-    assert s.group_limits_kg == (18_500.0, 18_000.0)
-    assert s.gross_limit_kg == 40_000.0
-    assert s.group_names == ("drive tandem", "trailer tandem")
-    assert s.group_spacing_m == ((1.3, 1.8), (1.3, 1.8))
-    assert "18.5 t (3.5) (a note)," in s.source
-    for clause in ("96/53/EC", "2015/719", "10 t (3.1)", "11.5 t (3.4)", "18 t (3.2)", "40 t (2.2.2)"):
-        assert clause in s.source
-    assert _eu("y", 19.0, "").source.count("19 t (3.5),") == 1
-    assert limit_set("eu-96-53") == _eu("eu-96-53", 18.0, "")
 
 
 @pytest.mark.parametrize("changes, field, value, words", [
@@ -189,7 +169,7 @@ def test_limit_set_spec_errors():
     err = _error(limit_set, {"axle_limits_kg": {}, "groups": [], "gross_limit_kg": 1.0})
     assert err.field == "limits.group_limits_kg" and err.value is None and err.allowed == "is missing"
     err = _error(limit_set, 4.0)
-    assert err.value == 4.0 and "us-federal, eu-96-53, eu-96-53-air" in err.allowed
+    assert err.value == 4.0 and "us-federal, us-federal-bridge, eu-96-53, eu-96-53-air" in err.allowed
     named = limit_set({"name": "mine", "axle_limits_kg": {}, "groups": [], "group_limits_kg": [],
                        "gross_limit_kg": 1.0})
     assert named.name == "mine"

@@ -11,3 +11,15 @@ def load_study(name: str):
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
     return module
+
+
+def assert_error_names(err, field: str, value, words: str) -> None:
+    """A ParameterError names ``field``, carries the offending ``value`` (same type; ``"nan"``
+    for NaN) and states the rule with ``words``."""
+    import math
+    assert err.field == field
+    if value == "nan":
+        assert math.isnan(err.value)
+    else:
+        assert err.value == value and type(err.value) is type(value)
+    assert words in err.allowed

@@ -9,6 +9,7 @@ import math
 import numpy as np
 import pytest
 
+from conftest import assert_error_names
 from truckride.design import Constraints, Objective, Scenario, Variable, default_variables
 from truckride.errors import ParameterError
 from truckride.vehicle import Vehicle
@@ -96,12 +97,7 @@ def test_default_variables_are_factors_of_the_vehicle():
 def test_scenario_errors(kwargs, field, value, words):
     """Guards every check of a Scenario (field, value, rule)."""
     err = _error(Scenario, **{"road": "smooth-highway", "speed_kmh": 60.0, **kwargs})
-    assert err.field == field
-    if value == "nan":
-        assert math.isnan(err.value)
-    else:
-        assert err.value == value and type(err.value) is type(value)
-    assert words in err.allowed
+    assert_error_names(err, field, value, words)
 
 
 def test_scenario_accepts_its_edges():
@@ -134,12 +130,7 @@ def test_scenario_accepts_its_edges():
 def test_constraints_errors(kwargs, field, value, words):
     """Guards every check of Constraints (field, value, rule)."""
     err = _error(Constraints, **kwargs)
-    assert err.field == field
-    if value == "nan":
-        assert math.isnan(err.value)
-    else:
-        assert err.value == value and type(err.value) is type(value)
-    assert words in err.allowed
+    assert_error_names(err, field, value, words)
 
 
 def test_constraints_normalise_and_accept_inf():

@@ -1,5 +1,5 @@
-"""Limit sets: every validation error names its field, value and rule; the EU sets are built
-from the directive's numbers; spacing checks hold at their tolerance edges.
+"""Limit sets: every validation error names its field, value and rule; spacing checks hold at
+their tolerance edges (the EU and US rules per layout are tested in tests/test_limits.py).
 
 Written against the mutants that survived ``python studies/mutation.py limits``: each test
 names the kind of bug it guards against. Expected values are the statute's numbers or hand
@@ -10,6 +10,7 @@ import math
 import pandas as pd
 import pytest
 
+from conftest import assert_error_names
 from truckride.errors import ParameterError
 from truckride.limits import LimitSet, axle_load_margins, limit_set
 from truckride.vehicle import Vehicle
@@ -58,12 +59,7 @@ def test_limit_set_errors_name_field_value_and_rule(changes, field, value, words
     """Guards each check of LimitSet's validation: the right field, the offending value, and
     the rule in words (a check dropped, its field or value swapped, its message lost)."""
     err = _error(LimitSet, **{**BASE, **changes})
-    assert err.field == field
-    if value == "nan":
-        assert math.isnan(err.value)
-    else:
-        assert err.value == value and type(err.value) is type(value)
-    assert words in err.allowed
+    assert_error_names(err, field, value, words)
 
 
 def test_two_groups_need_two_names_and_distinct_ones():

@@ -74,11 +74,13 @@ def test_full_and_oat_designs_by_hand(problem):
 
 
 def test_default_chunk_size_by_hand():
-    """Guards the chunk size: 1.5 s at 4000 designs x scenarios per second is 6000 / n_scenarios
-    designs, but small grids still make 16 chunks (ceil(n / 16)); at least 1."""
-    assert G.default_chunk_size(10**6, 4) == 1500
-    assert G.default_chunk_size(10**6, 1) == 6000
-    assert G.default_chunk_size(10**6, 0) == 6000
+    """Guards the chunk size: 1.5 s at 20,000 designs x scenarios per second is 30,000 /
+    n_scenarios designs, but small grids still make 16 chunks (ceil(n / 16)); at least 1."""
+    assert (G.CHUNK_SECONDS, G.NOMINAL_RATE, G.MIN_CHUNKS) == (1.5, 20000.0, 16)
+    assert G.default_chunk_size(10**6, 4) == 7500
+    assert G.default_chunk_size(10**6, 1) == 30000
+    assert G.default_chunk_size(10**6, 0) == 30000
+    assert G.default_chunk_size(10**6, 7) == 4285        # int(30000 / 7), rounded down
     assert G.default_chunk_size(160, 4) == 10
     assert G.default_chunk_size(161, 4) == 11
     assert G.default_chunk_size(5, 4) == 1
@@ -124,16 +126,15 @@ def test_pick_best_and_non_dominated():
 
 def test_chunk_paths_and_atomic_write(tmp_path):
     """Guards the chunk file names (sorted by name in index order) and the atomic write (no
-    temporary file left, the text in place)."""
-    assert G._chunk_path(tmp_path, 7).name == "chunk-00007.csv"
+    temporary file left, the bytes in place)."""
+    assert G._chunk_path(tmp_path, 7).name == "chunk-00007.npz"
     assert sorted(G._chunk_path(tmp_path, i).name for i in (10, 9, 100)) == \
         [G._chunk_path(tmp_path, i).name for i in (9, 10, 100)]
-    target = tmp_path / "x.csv"
-    G._write_text_atomic("a,b\n1,2\n", target)
-    assert target.read_text() == "a,b\n1,2\n" and [p.name for p in tmp_path.iterdir()] == ["x.csv"]
-    G._write_text_atomic("c\n", target)
-    assert target.read_text() == "c\n"
-
+    target = tmp_path / "x.npz"
+    G._write_bytes_atomic(b"a,b\n1,2\n", target)
+    assert target.read_bytes() == b"a,b\n1,2\n" and [p.name for p in tmp_path.iterdir()] == ["x.npz"]
+    G._write_bytes_atomic(b"c\n", target)
+    assert target.read_bytes() == b"c\n"
 
 def test_prepare_chunk_dir_cases(tmp_path):
     """Guards the chunk folder's checks: a fresh folder gets the manifest; the same manifest

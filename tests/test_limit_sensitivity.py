@@ -78,3 +78,13 @@ def test_moving_a_study_limit_changes_the_optimum_as_predicted(solved):
     moved = optimise(_problem(constraints=c), starts=[p.as_array(res.x)], **SETTINGS)
     assert moved.success
     assert moved.objective - res.objective == pytest.approx(r["d_objective"] * step / r["step"], rel=0.05)
+
+
+@pytest.mark.parametrize("workers", ["threads", "processes"])
+def test_every_start_driver_keeps_the_shadow_prices(solved, workers):
+    """Guards against a start driver that drops IPOPT's multipliers: studies run their starts
+    on two threads, and an empty table there once left the report without shadow prices."""
+    p, res = solved
+    two = optimise(p, starts=[p.as_array(res.x)] * 2, n_jobs=2, workers=workers, **SETTINGS)
+    assert len(two.limit_sensitivity) == len(res.limit_sensitivity) > 0
+    assert list(two.limit_sensitivity["setting"]) == list(res.limit_sensitivity["setting"])

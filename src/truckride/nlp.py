@@ -675,13 +675,13 @@ def _empty_run(u0) -> dict:
             "n_f": 0, "n_g": 0, "n_grad_f": 0, "n_jac_g": 0}
 
 
-def _solve_into(out: dict, solver, u0, duals: bool = False) -> None:
-    """Run IPOPT from ``u0`` and record its solution, status and call counts in ``out``."""
+def _solve_into(out: dict, solver, u0) -> None:
+    """Run IPOPT from ``u0`` and record its solution, multipliers (the shadow prices of
+    :func:`limit_sensitivity`), status and call counts in ``out``."""
     t1 = time.perf_counter()
     sol = solver(x0=u0, lbx=0.0, ubx=1.0, lbg=CONSTRAINT_BACKOFF, ubg=math.inf)
     stats = solver.stats()
-    if duals:
-        out.update(lam_g=np.asarray(sol["lam_g"]).ravel(), lam_x=np.asarray(sol["lam_x"]).ravel())
+    out.update(lam_g=np.asarray(sol["lam_g"]).ravel(), lam_x=np.asarray(sol["lam_x"]).ravel())
     out.update(u=np.asarray(sol["x"]).ravel(), status=str(stats.get("return_status", "unknown")),
                iterations=int(stats.get("iter_count", 0)), nlp_objective=float(sol["f"]),
                solve_time_s=time.perf_counter() - t1,
@@ -709,7 +709,7 @@ def _solve_start(problem: DesignProblem, u0: np.ndarray, settings: dict) -> dict
     out = _empty_run(u0)
     try:
         nlp, solver, out["build_time_s"] = _solver_for(problem, settings)
-        _solve_into(out, solver, u0, duals=True)
+        _solve_into(out, solver, u0)
     except RuntimeError as exc:
         out.update(status="solver failed", error=f"solver failed: {_casadi_error(exc)}")
     out["time_s"] = time.perf_counter() - t0

@@ -106,14 +106,16 @@ def main(argv: list[str] | None = None) -> int:
     lc = nl.linear_check(model, "smooth-highway", 60.0, length=1000.0)
 
     per100 = df.set_index("path").loc["nonlinear", "wall_s_per_100s_per_design"]
-    # The machine is shared: scale by the ratio to truckride.ride, whose time on a quiet core the
-    # evaluator benchmark records (results/benchmarks/evaluator.csv, path "ride").
+    # The machine is shared: scale by the ratio to truckride.ride, whose CPU time the evaluator
+    # benchmark records per round (results/benchmarks/evaluator.csv, path "ride"); CPU time is
+    # what a quiet core would take.
     quiet = None
     ev_csv = Path("results/benchmarks/evaluator.csv")
     if ev_csv.is_file():
-        ev = pd.read_csv(ev_csv).set_index("path")
-        if "ride" in ev.index:
-            quiet = float(ev.loc["ride", "median_s"])
+        ev = pd.read_csv(ev_csv)
+        ride_rows = ev[ev["path"] == "ride"]
+        if len(ride_rows) and "cpu_seconds" in ev.columns:
+            quiet = float(ride_rows["cpu_seconds"].median())
     ratio100 = df.set_index("path").loc["nonlinear", "x_frequency_domain"] * 100.0 / (
         df.set_index("path").loc["nonlinear", "simulated_s"])
     lines = [
@@ -135,7 +137,7 @@ def main(argv: list[str] | None = None) -> int:
         "",
         f"* Goal, 100 s of road in under 2 s on one core (nonlinear 17-DOF model, one design): {per100:.2f} s "
         f"({'met' if per100 < 2.0 else 'NOT met'} at this load)."
-        + ("" if quiet is None else
+        + ("" if quiet is None or load0 < 1.5 else   # on a quiet machine the direct figure stands
            f" As a ratio, 100 s of road cost {ratio100:.0f} times one frequency-domain evaluation "
            f"(truckride.ride) in this run; at the {1e3 * quiet:.2f} ms that evaluation takes on a quiet core "
            f"(results/benchmarks/evaluator.md) that is {ratio100 * quiet:.2f} s "

@@ -143,6 +143,11 @@ def _quick_study(path: str, out: Path) -> None:
     else:
         grid.pop("variables", None)
     cfg["search"].setdefault("pareto", {})["sweep_points"] = 1
+    fronts = (full.get("search", {}).get("pareto") or {}).get("fronts")
+    if fronts is not None:   # every front the full run writes (a quick mode may draw fewer)
+        cfg["search"]["pareto"]["fronts"] = fronts
+    else:
+        cfg["search"]["pareto"].pop("fronts", None)
     cfg["study"] = {"name": full["study"]["name"], "description": full["study"].get("description", "")}
     run_study(cfg, out, quick=False, progress=False)
 

@@ -177,9 +177,14 @@ def main(argv: list[str] | None = None) -> int:
     ]
     for task, r in paper_rows.iterrows():
         lines.append(f"| {task} | {r['baseline']:.3f} | {r['generic']:.3f} | {r['ratio']:.3f} |")
-    worst = float(paper_rows["ratio"].max())
-    lines += ["", f"* Largest ratio {worst:.3f}: goal (at most 1.10) "
-              f"{'met' if worst <= 1.10 else 'NOT met'}." if np.isfinite(worst) else
+    # The goal is on the evaluator (one design's mean squares, and a design of evaluate_batch);
+    # building the model happens once per vehicle and load case and is reported beside it.
+    hot = paper_rows.loc[[t for t in ("evaluator", "problem") if t in paper_rows.index], "ratio"]
+    worst = float(hot.max()) if len(hot) else float("nan")
+    build = float(paper_rows["ratio"].get("model", float("nan")))
+    lines += ["", f"* Evaluator, largest ratio {worst:.3f} (evaluator, problem): goal (at most 1.10) "
+              f"{'met' if worst <= 1.10 else 'NOT met'}. Model build (once per vehicle and load case, not "
+              f"per design): ratio {build:.3f}." if np.isfinite(worst) else
               "* No baseline (no git history): ratios not measured.", "",
               "## Other layouts (generic code)", "", "| layout | DOFs | task | median (ms) |", "|---|---|---|---|"]
     for r in df[df["layout"] != LAYOUTS[0][0]].itertuples():

@@ -145,7 +145,7 @@ def run_grid(problem: DesignProblem, levels: int | None, n_jobs: int, chunk: int
 
 
 # --------------------------------------------------------------------------- multi-start drivers
-def gil_released_fraction(problem: DesignProblem, seconds: float = 1.0) -> float:
+def gil_released_fraction(problem: DesignProblem, formulation: str, seconds: float = 1.0) -> float:
     """How fast a pure-Python thread runs while an nlpsol call runs, relative to alone.
 
     Near 0: the call holds the GIL throughout (threads could not overlap starts); near 1 on
@@ -154,7 +154,7 @@ def gil_released_fraction(problem: DesignProblem, seconds: float = 1.0) -> float
     import threading
 
     from truckride.search.nlp import driver as nlp_mod
-    settings = {"formulation": "woodbury", "linear_solver": "qr", "derivatives": "analytic",
+    settings = {"formulation": formulation, "linear_solver": "qr", "derivatives": "analytic",
                 "max_iter": 200, "tol": 1e-8, "ipopt_options": {}, "upper_bounds": {}}
     _, solver, _ = nlp_mod._solver_for(problem, settings)
     u0 = np.array([v.to_unit(x) for v, x in zip(problem.variables, problem.baseline())])
@@ -190,18 +190,25 @@ def _clear_nlp_caches():
 
 
 def time_multistart(problem: DesignProblem, n_starts: int, n_jobs: int, seed: int) -> tuple[pd.DataFrame, dict]:
-    """Wall time of ``optimise`` with each driver, cold then warm; and the results by driver."""
+    """Wall time of ``optimise`` with each driver, cold then warm; and the results by driver.
+
+    Every driver runs the default formulation ("evaluator"); the fastest driver also runs
+    "woodbury" (the symbolic formulation, the default before), side by side.
+    """
     rows, results = [], {}
-    drivers = [("sequential", "threads", 1)]
+    drivers = [("sequential", "threads", 1, "evaluator")]
     if n_jobs > 1:
-        drivers += [("threads", "threads", n_jobs), ("processes", "processes", n_jobs)]
-    for driver, workers, jobs in drivers:
+        drivers += [("threads", "threads", n_jobs, "evaluator"), ("processes", "processes", n_jobs, "evaluator")]
+    drivers.append(drivers[1 if n_jobs > 1 else 0][:3] + ("woodbury",))
+    for driver, workers, jobs, formulation in drivers:
         for state in ("cold", "warm"):
             if state == "cold":
                 _clear_nlp_caches()
-            res = optimise(problem, n_starts=n_starts, seed=seed, n_jobs=jobs, workers=workers)
-            results[(driver, state)] = res
-            rows.append({"driver": driver, "state": state, "n_jobs": jobs, "wall_time_s": res.wall_time_s,
+            res = optimise(problem, n_starts=n_starts, seed=seed, n_jobs=jobs, workers=workers,
+                           formulation=formulation)
+            results[(driver, state, formulation)] = res
+            rows.append({"driver": driver, "formulation": formulation, "state": state, "n_jobs": jobs,
+                         "wall_time_s": res.wall_time_s,
                          "solve_wall_time_s": res.info["solve_wall_time_s"],
                          "build_time_s": float(res.history["build_time_s"].max()),
                          "sum_start_time_s": float(res.history["time_s"].sum()),
@@ -250,12 +257,12 @@ def main(argv=None) -> dict:
     base_x = problem.baseline()
     base = problem.evaluate(base_x)
 
-    gil = gil_released_fraction(problem)
+    gil = {f: gil_released_fraction(problem, f) for f in ("evaluator", "woodbury")}
     _clear_nlp_caches()
     nlp1 = optimise(problem, n_starts=1, seed=args.seed)                     # from the baseline, in-process
     drivers, by_driver = time_multistart(problem, n_starts, n_jobs, args.seed)
     drivers.to_csv(out / "multistart.csv", index=False)
-    nlp = by_driver[("threads", "cold")] if n_jobs > 1 else by_driver[("sequential", "cold")]
+    nlp = by_driver[("threads" if n_jobs > 1 else "sequential", "cold", "evaluator")]
     nlp.save(out / "nlp")
     de = run_de(problem, args.seed, popsize, maxiter)
     grid = run_grid(problem, grid_levels, n_jobs)
@@ -310,8 +317,9 @@ def main(argv=None) -> dict:
     nlp_best = comparison.iloc[1:3]["objective_ms2"].min()
     de_obj, de_t = de["metrics"]["objective"], de["wall_time_s"]
     speed1, speedn = de_t / nlp1.wall_time_s, de_t / nlp.wall_time_s
-    best_driver = drivers[drivers["state"] == "cold"].sort_values("wall_time_s").iloc[0]
-    driver_lines = [f"| {r.driver} | {r.state} | {r.n_jobs} | {r.wall_time_s:.2f} | {r.build_time_s:.2f} | "
+    best_driver = drivers[(drivers["state"] == "cold") & (drivers["formulation"] == "evaluator")
+                          ].sort_values("wall_time_s").iloc[0]
+    driver_lines = [f"| {r.driver} | {r.formulation} | {r.state} | {r.n_jobs} | {r.wall_time_s:.2f} | {r.build_time_s:.2f} | "
                     f"{r.sum_start_time_s:.2f} | {de_t / r.wall_time_s:.1f}x | {r.objective:.6g} | "
                     f"{r.objective - de['metrics']['objective']:+.2e} |" for r in drivers.itertuples()]
     target = (f"Target (NLP objective <= DE's in >= 10x less wall time): single start "
@@ -349,16 +357,23 @@ def main(argv=None) -> dict:
         "caches cleared and loky workers shut down first, so process start-up and the symbolic build "
         "count; warm: the same call again. `multistart.csv` has every column.",
         "",
-        "| driver | state | parallel | wall (s) | build (s) | sum of start times (s) | DE wall / this | "
-        "objective | vs DE |",
-        "|---|---|---:|---:|---:|---:|---:|---:|---:|",
+        "Formulations (`truckride.search.nlp.problem.FORMULATIONS`): `evaluator` (the default) "
+        "computes the mean squares and their closed-form derivatives in the compiled "
+        "`RideEvaluator` kernels and hands them to CasADi as a Callback; `woodbury` builds the same "
+        "update as CasADi expressions (the default before), run here with the fastest driver.",
+        "",
+        "| driver | formulation | state | parallel | wall (s) | build (s) | sum of start times (s) | "
+        "DE wall / this | objective | vs DE |",
+        "|---|---|---|---:|---:|---:|---:|---:|---:|---:|",
         *driver_lines,
         "",
-        f"Fastest cold driver: {best_driver.driver}, {best_driver.wall_time_s:.2f} s = 1/{de_t / best_driver.wall_time_s:.1f} "
+        f"Fastest cold driver: {best_driver.driver} ({best_driver.formulation}), {best_driver.wall_time_s:.2f} s = 1/{de_t / best_driver.wall_time_s:.1f} "
         f"of differential evolution's {de_t:.2f} s (goal 1/10 at an equal or better objective: "
         f"{'met' if de_t / best_driver.wall_time_s >= 10 and best_driver.objective <= de_obj * (1 + 1e-9) else 'not met'}). "
-        f"GIL: a pure-Python thread ran at {gil:.2f} of its solo rate during an nlpsol call "
-        f"({'released' if gil > 0.2 else 'held'}; near 0 would mean held throughout).",
+        "GIL: a pure-Python thread ran at " + ", ".join(
+            f"{g:.2f} ({f}; {'released' if g > 0.2 else 'held'})" for f, g in gil.items())
+        + " of its solo rate during an nlpsol call (near 0 would mean held throughout; the "
+        "evaluator's Callback takes the GIL for its Python part, its kernels release it).",
         "",
         f"NLP: {nlp.message}",
         "",

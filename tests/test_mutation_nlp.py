@@ -21,8 +21,9 @@ def _error(fn, *args, **kwargs) -> ParameterError:
 
 
 def test_resolve_options_defaults_and_errors():
-    """Guards the option defaults (Woodbury: analytic derivatives and CasADi's 'qr'; direct:
-    AD and LAPACK's QR) and each refusal, naming the field and value."""
+    """Guards the option defaults (evaluator and Woodbury: analytic derivatives and CasADi's
+    'qr'; direct: AD and LAPACK's QR) and each refusal, naming the field and value."""
+    assert _resolve_options("evaluator", None, None) == ("qr", "analytic")
     assert _resolve_options("woodbury", None, None) == ("qr", "analytic")
     assert _resolve_options("direct", None, None) == ("lapackqr", "ad")
     assert _resolve_options("woodbury", "lapacklu", "ad") == ("lapacklu", "ad")
@@ -31,7 +32,9 @@ def test_resolve_options_defaults_and_errors():
     err = _error(_resolve_options, "woodbury", None, "numeric")
     assert err.field == "derivatives" and err.value == "numeric" and "analytic" in err.allowed
     err = _error(_resolve_options, "direct", None, "analytic")
-    assert err.field == "derivatives" and err.value == "analytic" and "'woodbury' formulation only" in err.allowed
+    assert err.field == "derivatives" and err.value == "analytic" and "'woodbury' formulations only" in err.allowed
+    err = _error(_resolve_options, "evaluator", None, "ad")
+    assert err.field == "derivatives" and err.value == "ad" and "outside CasADi" in err.allowed
     for bad in ("no-such-solver", 3):
         err = _error(_resolve_options, "woodbury", bad, None)
         assert err.field == "linear_solver" and err.value == bad and "CasADi linear-solver plugin" in err.allowed

@@ -67,7 +67,7 @@ def _grid(problem, levels):
 
 
 # --------------------------------------------------------------------------- equality with NumPy
-@pytest.mark.parametrize("formulation", ["woodbury", "direct"])
+@pytest.mark.parametrize("formulation", ["evaluator", "woodbury", "direct"])
 def test_objective_and_margins_equal_numpy(problem, formulation):
     model = RideNLP(problem, formulation)
     X = np.vstack([problem.baseline(), _from_unit(problem, _unit_points(problem, 3, seed=1, lo=0.0, hi=1.0))])
@@ -87,18 +87,47 @@ def test_objective_and_margins_equal_numpy(problem, formulation):
 
 def test_analytic_derivatives_equal_casadi_ad(problem, nlp):
     """The closed-form sensitivities IPOPT gets against CasADi's own forward AD through the
-    frequency solves, Woodbury and direct: the same derivatives to rounding."""
-    ad = RideNLP(problem, derivatives="ad").gradient_function()
+    symbolic Woodbury frequency solves: the evaluator's (NumPy/numba, the default), the
+    symbolic Woodbury ones and the direct 34 x 34 AD, the same derivatives to rounding."""
+    ad = RideNLP(problem, "woodbury", derivatives="ad").gradient_function()
     direct = RideNLP(problem, "direct").gradient_function()
-    analytic = nlp.gradient_function()
-    # Woodbury analytic against Woodbury AD: the same numbers to rounding (1e-9). The direct
-    # 34 x 34 solve rounds differently: a stiff element's stroke (the engine mount's) is a small
-    # difference of large displacements and keeps ~8 digits there, hence 1e-8 for it.
+    woodbury = RideNLP(problem, "woodbury").gradient_function()
+    evaluator = nlp.gradient_function()
+    assert nlp.formulation == "evaluator"
+    # Same update and the same numbers to rounding (1e-9): the evaluator's complex arithmetic
+    # and CasADi's real form differ by ~1e-13 (seen). The direct 34 x 34 solve rounds
+    # differently: a stiff element's stroke (the engine mount's) is a small difference of
+    # large displacements and keeps ~8 digits there, hence 1e-8 for it.
     for u in _unit_points(problem, 2, seed=5, lo=0.0, hi=1.0):
         ref = [np.asarray(v) for v in ad(u)]
-        for fn, rtol in ((analytic, 1e-9), (direct, 1e-8)):
+        for fn, rtol in ((evaluator, 1e-9), (woodbury, 1e-9), (direct, 1e-8)):
             for got, want in zip(fn(u), ref):
                 np.testing.assert_allclose(np.asarray(got), want, rtol=rtol, atol=1e-10 * np.abs(want).max())
+
+
+def test_evaluator_callback_keeps_one_result_per_thread(problem, nlp):
+    """The evaluator's Callback keeps its last x per thread: two threads alternating between
+    two designs must each get their own design's values (a shared cache would hand one
+    thread the other's), equal to a fresh single-threaded evaluation."""
+    import threading
+
+    U = _unit_points(problem, 2, seed=11)
+    fn, grad = nlp.function_unit, nlp.gradient_function()
+    # The values path and the gradient kernel round differently (1 ulp), so each has its own.
+    want = [[float(fn(u)[0]), float(grad(u)[0])] for u in U]
+    got = [[], []]
+
+    def run(i):
+        for _ in range(20):
+            got[i].append([float(fn(U[i])[0]), float(grad(U[i])[0])])
+
+    threads = [threading.Thread(target=run, args=(i,)) for i in range(2)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    for i in range(2):
+        assert got[i] == [want[i]] * 20
 
 
 def test_constraints_are_per_scenario(problem, nlp):
@@ -183,6 +212,8 @@ def test_rejects_variables_the_nlp_cannot_express():
         RideNLP(DesignProblem(), formulation="complex")
     with pytest.raises(ParameterError, match="woodbury"):
         RideNLP(DesignProblem(), formulation="direct", derivatives="analytic")
+    with pytest.raises(ParameterError, match="derivatives"):
+        RideNLP(DesignProblem(), formulation="evaluator", derivatives="ad")
 
 
 # --------------------------------------------------------------------------- optima
@@ -400,7 +431,7 @@ def test_upper_bound_derivatives_equal_casadi_ad(problem):
     against CasADi's forward AD to rounding (the tolerance of the unbounded check)."""
     bounds = {"aw.components": 0.7, "dlc_max": 0.3}
     analytic = RideNLP(problem, upper_bounds=bounds).gradient_function()
-    ad = RideNLP(problem, derivatives="ad", upper_bounds=bounds).gradient_function()
+    ad = RideNLP(problem, "woodbury", derivatives="ad", upper_bounds=bounds).gradient_function()
     u = _unit_points(problem, 1, seed=23, lo=0.0, hi=1.0)[0]
     for got, want in zip(analytic(u), ad(u)):
         want = np.asarray(want)

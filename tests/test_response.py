@@ -340,6 +340,49 @@ def test_compiled_kernel_pivots(model):
         np.testing.assert_allclose(a, b, rtol=1e-10, atol=0)
 
 
+@pytest.mark.parametrize("path", ["compiled", "numpy"])
+def test_mean_squares_gradient_values_and_central_differences(model, path):
+    """``mean_squares_gradient``: its values equal ``mean_squares`` (the same update, 1e-12),
+    and its closed-form derivatives equal central differences of ``mean_squares`` itself, an
+    independent path. Step h = 1e-5 relative to the reference k or c: truncation error
+    ~h^2 ~ 1e-10 and rounding ~1e-16/h ~ 1e-11 relative to the largest derivative of an
+    output, so 1e-6 of it is a strict bound that a wrong sign, a missing factor w for the
+    damping or a mixed-up element would exceed by orders of magnitude."""
+    if path == "compiled" and not kernel.available():
+        pytest.skip("numba is not installed")
+    ev = RideEvaluator(model, design_elements=DESIGN_ELEMENTS)
+    rng = np.random.default_rng(3)
+    dk = ev.k0 * (np.exp(rng.uniform(-1.4, 1.4, 6)) - 1)
+    dc = ev.c0 * (np.exp(rng.uniform(-1.4, 1.4, 6)) - 1)
+    roads = [get_road("smooth-highway"), get_road("smooth-highway"), get_road("iso8608-C")]
+    speeds = np.array([60, 90, 60]) / 3.6
+    ms, msw, dms, dmsw = ev.mean_squares_gradient(speeds, roads, dk, dc, "Wd", kernel=path)
+
+    def values(dk_, dc_):
+        parts = [ev.mean_squares([v], [road], dk_[None], dc_[None], "Wd", kernel="numpy") for v, road in zip(speeds, roads)]
+        return np.stack([p[0][0, 0, 0] for p in parts]), np.stack([p[1][0, 0, 0] for p in parts])
+
+    ref_ms, ref_msw = values(dk, dc)
+    np.testing.assert_allclose(ms, ref_ms, rtol=1e-12, atol=0)
+    np.testing.assert_allclose(msw, ref_msw, rtol=1e-12, atol=0)
+    base = np.concatenate([ev.k0, ev.c0])
+    for j in range(12):
+        step = np.zeros(12)
+        step[j] = 1e-5 * base[j]
+        up, down = values(dk + step[:6], dc + step[6:]), values(dk - step[:6], dc - step[6:])
+        for got, hi, lo in ((dms, up[0], down[0]), (dmsw, up[1], down[1])):
+            fd = (hi - lo) / (2 * step[j])
+            scale = np.abs(got).max(axis=2)                       # per pair and output
+            assert np.all(np.abs(got[:, :, j] - fd) <= 1e-6 * scale), j
+
+
+def test_mean_squares_gradient_needs_a_road_per_speed(model):
+    ev = RideEvaluator(model, design_elements=DESIGN_ELEMENTS)
+    with pytest.raises(ParameterError, match="one road per speed") as err:
+        ev.mean_squares_gradient([SPEED, 2 * SPEED], [get_road("smooth-highway")], np.zeros(6), np.zeros(6))
+    assert err.value.field == "roads" and err.value.value == 1
+
+
 @needs_numba
 def test_compiled_kernel_is_specialised_on_r(model):
     """Each number of design elements has its own compiled kernel (r is a compile-time constant

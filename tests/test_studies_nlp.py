@@ -1,6 +1,7 @@
 """studies/optimise_casadi.py in --quick mode: it runs and writes its files."""
 import json
 
+import numpy as np
 import pandas as pd
 
 from conftest import load_study
@@ -37,5 +38,9 @@ def test_quick_study_writes_comparison(tmp_path):
         assert problem.evaluate(x)["objective"] == reported
     drivers = pd.read_csv(tmp_path / "multistart.csv")
     assert set(drivers["state"]) == {"cold", "warm"} and (drivers["wall_time_s"] > 0).all()
+    # The evaluator (default) and the symbolic Woodbury formulation, side by side: the same
+    # NLP, so the same optimum to IPOPT's tolerance.
+    assert set(drivers["formulation"]) == {"evaluator", "woodbury"}
+    np.testing.assert_allclose(drivers["objective"], drivers["objective"].iloc[0], rtol=1e-7)
     prov = json.loads((tmp_path / "provenance.json").read_text())
     assert prov["study"] == "optimise_casadi" and prov["arguments"]["quick"] is True

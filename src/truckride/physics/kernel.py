@@ -256,3 +256,127 @@ def _build(R: int):
         return first_singular
 
     return mean_squares
+
+
+def gradient():
+    """The compiled kernel of ``RideEvaluator.mean_squares_gradient``, or None without numba.
+
+    One design, frequency by frequency in complex arithmetic: L = I + Delta G is inverted by
+    Gauss-Jordan elimination with partial pivoting (Golub and Van Loan, Matrix Computations,
+    4th ed., sec. 3.4), then y = L^-1 Delta P0, H = Y0 - E y, D X = P0 - G y and W = E L^-1
+    give every output's |H|^2 and its derivatives by each element's dk and dc (the formulas
+    are in ``RideEvaluator.mean_squares_gradient``). Per frequency that is about
+    r^3 + n_out r^2 complex multiply-adds for L^-1 and W, and n_out r per speed-road pair.
+    """
+    if "gradient" not in _KERNELS and available():
+        _KERNELS["gradient"] = _build_gradient()
+    return _KERNELS.get("gradient")
+
+
+def _build_gradient():
+    """Compile the gradient kernel (see :func:`gradient`)."""
+    import numba
+
+    # The same fastmath flags as the mean-squares kernel: rounding changes only.
+    @numba.njit(cache=True, fastmath={"reassoc", "contract", "arcp"}, boundscheck=False, nogil=True)
+    def mean_squares_gradient(w, G, E, Y0, P0, q, qw, pair_speed, acc, dk, dc, ms, msw, dms, dmsw):
+        """Accumulate ms, msw (n_pair, n_out / n_acc) and their derivatives (..., 2 r)."""
+        nf, r = G.shape[0], G.shape[1]
+        no, nu, n_pair = E.shape[1], Y0.shape[2], q.shape[0]
+        A = np.empty((r, r), np.complex128)
+        Li = np.empty((r, r), np.complex128)
+        W = np.empty((no, r), np.complex128)
+        y = np.empty((r, nu), np.complex128)
+        H = np.empty((no, nu), np.complex128)
+        DX = np.empty((r, nu), np.complex128)
+        V = np.empty((no, r, nu), np.complex128)
+        delta = np.empty(r, np.complex128)
+        ms[:] = 0.0
+        msw[:] = 0.0
+        dms[:] = 0.0
+        dmsw[:] = 0.0
+        for f in range(nf):
+            s = 1j * w[f]
+            for i in range(r):
+                delta[i] = dk[i] + s * dc[i]
+            for i in range(r):
+                for j in range(r):
+                    A[i, j] = delta[i] * G[f, i, j]
+                    Li[i, j] = 0.0
+                A[i, i] += 1.0
+                Li[i, i] = 1.0
+            # Gauss-Jordan with partial pivoting: A -> I, Li -> A^-1.
+            for k in range(r):
+                # Pivot of largest |z|^2 (no square root; see the mean-squares kernel).
+                z = A[k, k]
+                p, big = k, z.real * z.real + z.imag * z.imag
+                for i in range(k + 1, r):
+                    z = A[i, k]
+                    m2 = z.real * z.real + z.imag * z.imag
+                    if m2 > big:
+                        p, big = i, m2
+                if big == 0.0:
+                    return f
+                if p != k:
+                    for j in range(r):
+                        A[k, j], A[p, j] = A[p, j], A[k, j]
+                        Li[k, j], Li[p, j] = Li[p, j], Li[k, j]
+                inv = 1.0 / A[k, k]
+                for j in range(r):
+                    A[k, j] *= inv
+                    Li[k, j] *= inv
+                for i in range(r):
+                    if i != k:
+                        m = A[i, k]
+                        if m != 0.0:
+                            for j in range(r):
+                                A[i, j] -= m * A[k, j]
+                                Li[i, j] -= m * Li[k, j]
+            for o in range(no):
+                for e in range(r):
+                    t = 0j
+                    for j in range(r):
+                        t += E[f, o, j] * Li[j, e]
+                    W[o, e] = t
+            for u in range(nu):
+                for i in range(r):
+                    t = 0j
+                    for j in range(r):
+                        t += Li[i, j] * (delta[j] * P0[f, j, u])
+                    y[i, u] = t
+                for i in range(r):
+                    t = P0[f, i, u]
+                    for j in range(r):
+                        t -= G[f, i, j] * y[j, u]
+                    DX[i, u] = t
+                for o in range(no):
+                    t = Y0[f, o, u]
+                    for j in range(r):
+                        t -= E[f, o, j] * y[j, u]
+                    H[o, u] = t
+                    # dH_o/dDelta_e = -W[o, e] (D X)_e, shared by the pairs at this speed.
+                    for e in range(r):
+                        V[o, e, u] = W[o, e] * DX[e, u]
+            for p in range(n_pair):
+                u = pair_speed[p]
+                qf, qwf = q[p, f], qw[p, f]
+                for o in range(no):
+                    h = H[o, u]
+                    hc = h.conjugate()
+                    pw = h.real * h.real + h.imag * h.imag
+                    a = acc[o]
+                    ms[p, o] += qf * pw
+                    if a >= 0:
+                        msw[p, a] += qwf * pw
+                    for e in range(r):
+                        g = -hc * V[o, e, u]
+                        # d|H|^2/d dk = 2 Re g; d/d dc = 2 Re(j w g) = -2 w Im g.
+                        gk, gc = 2.0 * g.real, -2.0 * w[f] * g.imag
+                        dms[p, o, e] += qf * gk
+                        dms[p, o, r + e] += qf * gc
+                        if a >= 0:
+                            dmsw[p, a, e] += qwf * gk
+                            dmsw[p, a, r + e] += qwf * gc
+        return -1
+
+    return mean_squares_gradient

@@ -509,6 +509,104 @@ class RideEvaluator:
                                  "make the dynamic stiffness singular at a grid frequency")
         return ms, msw
 
+    def mean_squares_gradient(self, speeds, roads: list[RoadPSD], dk, dc, weighting: str = "Wk",
+                              kernel: str | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Mean squares of one design on speed-road pairs, with their derivatives in closed form.
+
+        With L = I + Delta G and L y = Delta P0 (the Woodbury update, module docstring), a change
+        dDelta of the design elements gives L dy = dDelta (P0 - G y), so the output changes by
+        dH = -E L^-1 dDelta (P0 - G y): for element e, dH/dDelta_e = -W[:, e] (D X)_e with
+        W = E L^-1 and D X = P0 - G y the elements' extensions. With Delta_e = dk_e + s dc_e,
+        d|H|^2/d dk_e = 2 Re(conj(H) dH/dDelta_e) and d|H|^2/d dc_e = 2 Re(conj(H) s dH/dDelta_e);
+        the mean squares sum them with the quadrature weights times the road PSD (paper eq. 11).
+        The values equal ``mean_squares`` to rounding; the derivatives are exact (no finite
+        differences), and W does not depend on speed, so it is formed once per frequency.
+
+        Parameters
+        ----------
+        speeds : array_like (n_pair,)
+            m/s, one per pair.
+        roads : list of RoadPSD (n_pair,)
+            The road of each pair.
+        dk, dc : array_like (r,)
+            One design's changes from the base (``absolute_to_delta``).
+        weighting : {"Wk", "Wd"}
+            ISO 2631-1 weighting of the weighted acceleration mean squares.
+        kernel : {"compiled", "numpy"}, optional
+            Implementation (``KERNELS``); default "compiled" if numba is installed.
+
+        Returns
+        -------
+        ms : ndarray (n_pair, n_out)
+            Unweighted mean squares, as ``mean_squares`` gives them.
+        msw : ndarray (n_pair, n_acc)
+            |W|^2-weighted mean squares of the acceleration outputs.
+        dms : ndarray (n_pair, n_out, 2 r)
+            d ms / d(dk, dc): the first r columns by dk, the last r by dc.
+        dmsw : ndarray (n_pair, n_acc, 2 r)
+            The same for ``msw``.
+        """
+        speeds = np.atleast_1d(np.asarray(speeds, dtype=float))
+        if len(roads) != len(speeds):
+            raise ParameterError("roads", len(roads), f"must name one road per speed ({len(speeds)} speeds)")
+        if weighting not in self._w2:
+            raise unknown_name_error("weighting", weighting, tuple(self._w2))
+        dk, dc = self._check_design(np.reshape(np.asarray(dk, dtype=float), (1, -1)),
+                                    np.reshape(np.asarray(dc, dtype=float), (1, -1)))
+        unique, pair_speed = np.unique(speeds, return_inverse=True)
+        Y0, P0 = self._base_response(unique)                          # (nf, no, nu), (nf, r, nu)
+        key = (speeds.tobytes(), tuple(roads), weighting, "pairs")
+        if key not in self._q_memo:
+            if len(self._q_memo) > 64:
+                self._q_memo.clear()
+            q = np.stack([self.frequencies.weights * np.asarray(road.temporal_psd(self.frequencies.f, v))
+                          for road, v in zip(roads, speeds)])         # (n_pair, nf)
+            self._q_memo[key] = (q, q * self._w2[weighting][None, :])
+        q, qw = self._q_memo[key]
+        compiled = self._gradient_kernel(kernel)
+        if compiled is None:
+            return self._gradient_numpy(Y0, P0, q, qw, pair_speed, dk[0], dc[0])
+        r, n_pair = len(self.design_index), len(speeds)
+        ms, msw = np.empty((n_pair, self.n_outputs)), np.empty((n_pair, self._n_acc))
+        dms, dmsw = np.empty((n_pair, self.n_outputs, 2 * r)), np.empty((n_pair, self._n_acc, 2 * r))
+        i = compiled(self._w, self._G, self._E, Y0, P0, q, qw, pair_speed.astype(np.int64), self._acc_col,
+                     dk[0], dc[0], ms, msw, dms, dmsw)
+        if i >= 0:
+            raise ParameterError("dk, dc", f"dk={dk[0].tolist()}, dc={dc[0].tolist()}",
+                                 f"make the dynamic stiffness singular at {self.frequencies.f[i]:.4g} Hz")
+        return ms, msw, dms, dmsw
+
+    @classmethod
+    def _gradient_kernel(cls, name):
+        """The compiled gradient kernel, None for the NumPy path."""
+        return kernel.gradient() if cls._use_compiled(name, 1) is not None else None
+
+    def _gradient_numpy(self, Y0, P0, q, qw, pair_speed, dk, dc):
+        """``mean_squares_gradient`` with stacked NumPy operations: the reference path."""
+        s = self._s
+        delta = dk[None, :] + s[:, None] * dc[None, :]                # (nf, r)
+        lhs = delta[:, :, None] * self._G
+        lhs += self._eye
+        try:
+            Linv = np.linalg.inv(lhs)                                 # (nf, r, r)
+        except np.linalg.LinAlgError:
+            raise ParameterError("dk, dc", f"dk={dk.tolist()}, dc={dc.tolist()}",
+                                 "make the dynamic stiffness singular at a grid frequency") from None
+        y = Linv @ (delta[:, :, None] * P0)                           # (nf, r, nu)
+        H = Y0 - self._E @ y                                          # (nf, no, nu)
+        DX = P0 - self._G @ y                                         # (nf, r, nu)
+        W = self._E @ Linv                                            # (nf, no, r)
+        # g[f, o, e, u] = conj(H) dH/dDelta_e; its real part gives d/dk, that of s g d/dc.
+        g = -np.conj(H)[:, :, None, :] * W[:, :, :, None] * DX[:, None, :, :]
+        dpow = 2.0 * np.concatenate([g.real, (s[:, None, None, None] * g).real], axis=2)   # (nf, no, 2r, nu)
+        power = H.real**2 + H.imag**2                                 # (nf, no, nu)
+        acc = self._acc
+        ms = np.einsum("pf,fop->po", q, power[:, :, pair_speed])
+        msw = np.einsum("pf,fop->po", qw, power[:, acc][:, :, pair_speed])
+        dms = np.einsum("pf,foep->poe", q, dpow[..., pair_speed])
+        dmsw = np.einsum("pf,foep->poe", qw, dpow[:, acc][..., pair_speed])
+        return ms, msw, dms, dmsw
+
     @property
     def acceleration_labels(self) -> list[str]:
         return [o.location for o in self.specs if o.quantity == ACCELERATION]

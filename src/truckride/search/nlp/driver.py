@@ -287,7 +287,7 @@ def latin_hypercube_starts(problem: DesignProblem, n: int, seed: int = 0) -> np.
 
 def optimise(problem: DesignProblem, n_starts: int = 8, starts=None, seed: int = 0, n_jobs: int = 1,
              max_iter: int = 200, tol: float = 1e-8, ipopt_options: dict | None = None,
-             formulation: str = "woodbury", linear_solver: str | None = None,
+             formulation: str = "evaluator", linear_solver: str | None = None,
              derivatives: str | None = None, upper_bounds: dict | None = None,
              workers: str = "threads") -> NLPResult:
     """Minimise the problem's objective subject to its constraints with IPOPT, multi-start.

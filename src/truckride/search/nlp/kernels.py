@@ -218,3 +218,114 @@ def _woodbury_frequency(dyn: _Dynamics, x, linear_solver, derivative: bool):
                           _hstack(P0.real), _hstack(P0.imag), _hstack(E.real), _hstack(E.imag),
                           _hstack(z0.real), _hstack(z0.imag))
     return (out[0], out[1], dq_dx) if derivative else out
+
+
+class _EvaluatorTerms:
+    """One load case's mean squares m(x) and dm/dx from the NumPy evaluator, for a Callback.
+
+    ``RideEvaluator.mean_squares`` gives the values and ``mean_squares_gradient`` the values
+    with their closed-form derivatives (:mod:`truckride.physics.response`): the same Woodbury
+    update as ``"woodbury"``, done numerically, compiled when numba is installed. IPOPT asks
+    for f and g (and then grad f and the Jacobian of g) at the same x, so the last result is
+    kept, per thread: threads that each run an nlpsol share this object.
+    """
+
+    def __init__(self, dyn: _Dynamics, load_case: str):
+        import threading
+
+        problem, scen = dyn.problem, dyn.scen
+        self.ev, kcol, ccol = problem._evaluator(load_case)
+        self.weighting = problem.objective.weighting
+        self.speeds = np.array([sc.speed_kmh / 3.6 for sc in scen])
+        self.roads = [sc.road for sc in scen]
+        labels = [(o.quantity, o.location) for o in self.ev.specs]
+        acc_labels = [(ACCELERATION, loc) for loc in self.ev.acceleration_labels]
+        # Each needed output's column in [ms, msw] side by side, in the NLP's order (dyn.keys).
+        self.columns = np.array([len(labels) + acc_labels.index(k) if k[0] == ACCELERATION else labels.index(k)
+                                 for k in dyn.keys])
+        r = len(self.ev.design_index)
+        self.n_x = len(kcol)
+        self.kcol, self.ccol = np.array(kcol), np.array(ccol)
+        # Column of d(dk, dc) that each variable moves.
+        self.dcol = np.array([k if k >= 0 else r + c for k, c in zip(kcol, ccol)])
+        self.n_m = len(scen) * len(dyn.keys)
+        self._last = threading.local()
+
+    def _design(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        ev = self.ev
+        k, c = ev.k0.copy(), ev.c0.copy()
+        is_k = self.kcol >= 0
+        k[self.kcol[is_k]] = x[is_k]
+        c[self.ccol[~is_k]] = x[~is_k]
+        return ev.absolute_to_delta(k, c)
+
+    def _select(self, ms, msw):
+        """(n_pair, ...) arrays -> the NLP's scenario-major vector (or rows)."""
+        both = np.concatenate([ms, msw], axis=1)[:, self.columns]
+        return both.reshape((self.n_m,) + ms.shape[2:])
+
+    def values(self, x: np.ndarray) -> np.ndarray:
+        """m(x), from the values kernel (cached for the last x of this thread)."""
+        last = self._last
+        if getattr(last, "x", None) is not None and np.array_equal(last.x, x):
+            return last.m
+        dk, dc = self._design(x)
+        ms = np.empty((len(self.speeds), self.ev.n_outputs))
+        msw = np.empty((len(self.speeds), len(self.ev.acceleration_labels)))
+        # One scenario at a time: each has its own road, mean_squares takes speeds x roads.
+        for p, (v, road) in enumerate(zip(self.speeds, self.roads)):
+            a, b = self.ev.mean_squares([v], [road], dk[None], dc[None], weighting=self.weighting)
+            ms[p], msw[p] = a[0, 0, 0], b[0, 0, 0]
+        last.x, last.m = x.copy(), self._select(ms, msw)
+        return last.m
+
+    def values_and_jacobian(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """m(x) and dm/dx from the gradient kernel (cached apart from ``values``, so that each
+        is a function of x alone: the two kernels round differently, by about 1e-16)."""
+        last = self._last
+        if getattr(last, "jx", None) is not None and np.array_equal(last.jx, x):
+            return last.jm, last.J
+        dk, dc = self._design(x)
+        ms, msw, dms, dmsw = self.ev.mean_squares_gradient(self.speeds, self.roads, dk, dc, self.weighting)
+        last.jx, last.jm, last.J = x.copy(), self._select(ms, msw), self._select(dms, dmsw)[:, self.dcol]
+        return last.jm, last.J
+
+
+class _MeanSquaresCallback(ca.Callback):
+    """CasADi Callback of :class:`_EvaluatorTerms`: x -> m, or x -> (m, dm/dx) with ``jacobian``.
+
+    The values callback hands CasADi its Jacobian from the other one (``get_jacobian``), so
+    CasADi's own derivatives through it (the nlpsol's Lagrangian gradient) work too.
+    """
+
+    def __init__(self, name: str, terms: _EvaluatorTerms, jacobian: bool, partner=None):
+        ca.Callback.__init__(self)
+        self.terms, self.jacobian, self.partner = terms, jacobian, partner
+        self.construct(name, {})
+
+    def has_jacobian(self):
+        return self.partner is not None
+
+    def get_jacobian(self, name, inames, onames, opts):
+        x = ca.MX.sym("x", self.terms.n_x)
+        nominal = ca.MX.sym("m", self.terms.n_m)
+        return ca.Function(name, [x, nominal], [self.partner(x)[1]], inames, onames, opts)
+
+    def get_n_in(self):
+        return 1
+
+    def get_n_out(self):
+        return 2 if self.jacobian else 1
+
+    def get_sparsity_in(self, i):
+        return ca.Sparsity.dense(self.terms.n_x, 1)
+
+    def get_sparsity_out(self, i):
+        return ca.Sparsity.dense(self.terms.n_m, self.terms.n_x if i else 1)
+
+    def eval(self, arg):
+        x = np.asarray(arg[0], dtype=float).ravel()
+        if self.jacobian:
+            m, J = self.terms.values_and_jacobian(x)
+            return [ca.DM(m), ca.DM(J)]
+        return [ca.DM(self.terms.values(x))]

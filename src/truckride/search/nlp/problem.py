@@ -13,11 +13,13 @@ frequency's complex solve (K - w^2 M + jw C) X = (B + jw A) b is done in real fo
     [[K - w^2 M, -w C], [w C, K - w^2 M]] [Xr; Xi] = [Fr; Fi],
 
 with one right-hand side per speed (b holds the axle delays exp(-jw T_i), paper eq. 7).
-Two exact formulations: ``"direct"`` solves this 34 x 34 system at every frequency;
-``"woodbury"`` (the default, faster) factorises the base vehicle's Z0 once,
-numerically, and leaves only the r x r capacitance system of the r design elements
-symbolic (Woodbury identity, Golub and Van Loan, Matrix Computations, sec. 2.1.4), in the
-same real form. Each output is y = p(jw) (r_x X + r_u b), so its mean square on a scenario
+Three exact formulations: ``"direct"`` solves this 34 x 34 system at every frequency;
+``"woodbury"`` factorises the base vehicle's Z0 once, numerically, and leaves only the
+r x r capacitance system of the r design elements symbolic (Woodbury identity, Golub and
+Van Loan, Matrix Computations, sec. 2.1.4), in the same real form; ``"evaluator"`` (the
+default, fastest) does that same update numerically in the compiled kernels of
+``RideEvaluator`` (values and closed-form derivatives), handed to CasADi as a Callback,
+so that only the statics and the margins are CasADi expressions. Each output is y = p(jw) (r_x X + r_u b), so its mean square on a scenario
 is sum_f w_f G_road(f) |p|^2 |r_x X + r_u b|^2 (paper eq. 11), times |W(f)|^2 for the
 ISO 2631-1 weighted accelerations: the quadrature of ``RideEvaluator.mean_squares``. The
 statics K(x) X = f_gravity are symbolic too, since axle loads and static deflections depend
@@ -39,6 +41,7 @@ check). IPOPT (Waechter and Biegler, Math. Program. 106, 2006) works on variable
 """
 from __future__ import annotations
 
+import collections
 import math
 import time
 from typing import Any
@@ -52,15 +55,21 @@ from truckride.errors import ParameterError, unknown_name_error
 from truckride.problem.margins import (FEASIBILITY_TOL, Margin, StaticView, Views, check_upper_bounds,
                                        outputs_needed)
 from truckride.physics.model import GRAVITY, attitude, height_points
-from truckride.search.nlp.kernels import _design_rows, _Dynamics, _fixed
+from truckride.search.nlp.kernels import (_design_rows, _Dynamics, _EvaluatorTerms, _fixed,
+                                          _MeanSquaresCallback)
 from truckride.physics.response import ACCELERATION
-#: about the base vehicle, r = number of design elements) or "direct" (the full real-form
-#: 34 x 34 system per frequency). Both are exact; "direct" is the independent check.
-FORMULATIONS = ("woodbury", "direct")
+
+#: How the mean squares and their derivatives are formed: "evaluator" (the default: the
+#: Woodbury update done numerically by ``RideEvaluator.mean_squares`` and
+#: ``mean_squares_gradient``, compiled, entering CasADi as a Callback), "woodbury" (the same
+#: update as CasADi expressions: the r x r capacitance system symbolic about the base vehicle,
+#: r = number of design elements) or "direct" (the full real-form 34 x 34 system per
+#: frequency). All three are exact; "woodbury" and "direct" are the independent checks.
+FORMULATIONS = ("evaluator", "woodbury", "direct")
 #: Default CasADi linear solvers: Householder QR, backward stable without pivoting. CasADi's
 #: own sparse "qr" is the fastest plugin for the small capacitance systems, LAPACK's for the
 #: dense 34 x 34 ones.
-LINEAR_SOLVERS = {"woodbury": "qr", "direct": "lapackqr"}
+LINEAR_SOLVERS = {"evaluator": "qr", "woodbury": "qr", "direct": "lapackqr"}
 #: Lower bound of every g in the NLP: a margin of 1e-7 rather than 0, so that IPOPT's own
 #: relaxation of bounds (bound_relax_factor 1e-8) and its constraint tolerance still leave
 #: the NumPy-evaluated margins above -FEASIBILITY_TOL (truckride.problem.margins, 1e-9); the objective
@@ -74,6 +83,8 @@ assert CONSTRAINT_BACKOFF > 10 * FEASIBILITY_TOL  # the backoff must dominate th
 #: spans 0.3 %); from a start that breaks the bound, a slack pushed 1 % inside is out of the
 #: constraint's reach and IPOPT stopped at "local infeasibility" where SLSQP found the optimum.
 BOUND_IPOPT_OPTIONS = {"ipopt.slack_bound_push": 1e-4, "ipopt.slack_bound_frac": 1e-4}
+#: The evaluator Callbacks of the most recently built NLPs (see ``RideNLP.__init__``).
+_RECENT_CALLBACKS: collections.deque = collections.deque(maxlen=64)
 
 
 # --------------------------------------------------------------------------- the NLP
@@ -85,17 +96,19 @@ class RideNLP:
     problem : DesignProblem
         A problem whose variables are all non-tyre elements' stiffness or damping
         (``problem.element_rates_only``).
-    formulation : {"woodbury", "direct"}
-        How each frequency's response is solved (see ``FORMULATIONS``).
+    formulation : {"evaluator", "woodbury", "direct"}
+        How each frequency's response is solved (see ``FORMULATIONS``). "evaluator" is about
+        10 times faster per IPOPT iteration than "woodbury" (``studies/optimise_casadi.py``).
     linear_solver : str, optional
         CasADi linear-solver plugin for the frequency and static solves (default
         ``LINEAR_SOLVERS[formulation]``).
     derivatives : {"analytic", "ad"}, optional
-        How IPOPT's gradient and Jacobian are computed. "analytic" (default with "woodbury"):
-        the mean squares' sensitivities in closed form at every frequency (see
-        :func:`_woodbury_frequency`), chained with CasADi AD through the rest; about 3 times
-        cheaper than "ad", CasADi's forward AD through the frequency solves (the only choice
-        with "direct").
+        How IPOPT's gradient and Jacobian are computed. "analytic" (default with "evaluator"
+        and "woodbury", the only choice with "evaluator"): the mean squares' sensitivities in
+        closed form at every frequency (``RideEvaluator.mean_squares_gradient``, or
+        :func:`_woodbury_frequency` as expressions), chained with CasADi AD through the rest;
+        with "woodbury" about 3 times cheaper than "ad", CasADi's forward AD through the
+        frequency solves (the only choice with "direct").
     upper_bounds : dict of str to float, optional
         Extra constraints ``quantity <= bound`` for quantities of ``UPPER_BOUNDS``, each
         entered as ``(bound - value) / bound >= 0`` like the other margins; e.g.
@@ -121,6 +134,12 @@ class RideNLP:
     build_time_s : float
         Wall time of the symbolic build.
 
+    Notes
+    -----
+    With "evaluator" the functions call back into Python objects that the NLP owns. They stay
+    valid while the NLP, or one of the 64 most recently built, exists; later calls of a
+    function from an older, discarded NLP raise CasADi's "Callback object has been deleted".
+
     Raises
     ------
     ParameterError
@@ -128,7 +147,7 @@ class RideNLP:
         unknown upper-bound quantity or a bound that is not a finite number > 0.
     """
 
-    def __init__(self, problem: DesignProblem, formulation: str = "woodbury", linear_solver: str | None = None,
+    def __init__(self, problem: DesignProblem, formulation: str = "evaluator", linear_solver: str | None = None,
                  derivatives: str | None = None, upper_bounds: dict | None = None):
         t0 = time.perf_counter()
         linear_solver, derivatives = _resolve_options(formulation, linear_solver, derivatives)
@@ -157,6 +176,12 @@ class RideNLP:
         self.constraint_names = [entry.label for entry in catalogue]
         self.margin_of = [entry.name for entry in catalogue]
         self._build_functions(x, objective, ca.vertcat(*g), terms)
+        # CasADi holds no reference to a Python Callback: the NLP keeps its own, and the last
+        # few NLPs' are kept too, so that a function taken from a discarded NLP
+        # (``RideNLP(p).gradient_function()``) still works.
+        self._callbacks = terms.callbacks
+        if terms.callbacks:
+            _RECENT_CALLBACKS.append(terms.callbacks)
         self.build_time_s = time.perf_counter() - t0
 
     def _build_functions(self, x, objective, G, terms: _SymbolicTerms) -> None:
@@ -269,7 +294,7 @@ class _SymbolicTerms:
         if any(m.kind == "aggregate" for m in catalogue):
             aw_locations.update(dict.fromkeys(c.name for c in problem.base_vehicle.components))
         aw2 = {loc: 0 for loc in aw_locations}
-        self.m_syms, self.m_value, self.m_deriv = [], [], []
+        self.m_syms, self.m_value, self.m_deriv, self.callbacks = [], [], [], []
         self.static, self.sigma = {}, {}
         for load_case in problem.load_cases:
             model = problem.base_model(load_case)
@@ -279,9 +304,17 @@ class _SymbolicTerms:
                 continue
             needed = outputs_needed(catalogue, load_case) | {(ACCELERATION, loc) for loc in aw_locations}
             dyn = _Dynamics(model, problem, scen, needed)
-            self.m_value.append(dyn.mean_squares(x, formulation, linear_solver))
-            if analytic:
-                self.m_deriv.append(dyn.mean_squares_and_jacobian(x, linear_solver))
+            if formulation == "evaluator":
+                numeric = _EvaluatorTerms(dyn, load_case)
+                both = _MeanSquaresCallback(f"ms_jac_{load_case}", numeric, jacobian=True)
+                values = _MeanSquaresCallback(f"ms_{load_case}", numeric, jacobian=False, partner=both)
+                self.callbacks += [values, both]        # CasADi keeps no reference to them
+                self.m_value.append(values(x))
+                self.m_deriv.append(tuple(both(x)))
+            else:
+                self.m_value.append(dyn.mean_squares(x, formulation, linear_solver))
+                if analytic:
+                    self.m_deriv.append(dyn.mean_squares_and_jacobian(x, linear_solver))
             msym = ca.MX.sym(f"ms_{load_case}", len(scen) * dyn.n_out)
             self.m_syms.append(msym)
             for i, s in enumerate(scen):
@@ -297,12 +330,17 @@ def _resolve_options(formulation, linear_solver, derivatives) -> tuple[str, str]
     """Check the RideNLP options; fill in the default linear solver and derivatives."""
     if formulation not in FORMULATIONS:
         raise unknown_name_error("formulation", formulation, FORMULATIONS)
-    derivatives = ("analytic" if formulation == "woodbury" else "ad") if derivatives is None else derivatives
+    derivatives = ("ad" if formulation == "direct" else "analytic") if derivatives is None else derivatives
     if derivatives not in ("analytic", "ad"):
         raise unknown_name_error("derivatives", derivatives, ("analytic", "ad"))
-    if derivatives == "analytic" and formulation != "woodbury":
+    if derivatives == "ad" and formulation == "evaluator":
+        raise ParameterError("derivatives", derivatives, "the 'evaluator' formulation computes its "
+                             "derivatives in closed form outside CasADi; use derivatives='analytic', "
+                             "or 'ad' with the 'woodbury' or 'direct' formulation")
+    if derivatives == "analytic" and formulation == "direct":
         raise ParameterError("derivatives", derivatives, "closed-form sensitivities exist for the "
-                             "'woodbury' formulation only; use derivatives='ad' with 'direct'")
+                             "'evaluator' and 'woodbury' formulations only; use derivatives='ad' "
+                             "with 'direct'")
     linear_solver = LINEAR_SOLVERS[formulation] if linear_solver is None else linear_solver
     if not isinstance(linear_solver, str) or not ca.has_linsol(linear_solver):
         raise ParameterError("linear_solver", linear_solver, "must be a CasADi linear-solver plugin "

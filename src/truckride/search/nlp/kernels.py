@@ -323,9 +323,18 @@ class _MeanSquaresCallback(ca.Callback):
     def get_sparsity_out(self, i):
         return ca.Sparsity.dense(self.terms.n_m, self.terms.n_x if i else 1)
 
-    def eval(self, arg):
-        x = np.asarray(arg[0], dtype=float).ravel()
+    def has_eval_buffer(self):
+        return True
+
+    def eval_buffer(self, arg, res):
+        """Read x and write the results in place (CasADi's buffers: no DM conversions, which
+        cost about 3 times the whole call otherwise)."""
+        x = np.frombuffer(arg[0], dtype=np.float64)
         if self.jacobian:
             m, J = self.terms.values_and_jacobian(x)
-            return [ca.DM(m), ca.DM(J)]
-        return [ca.DM(self.terms.values(x))]
+            # Dense (n_m, n_x) output, stored column-major by CasADi.
+            np.frombuffer(res[1], dtype=np.float64).reshape(self.terms.n_x, self.terms.n_m)[:] = J.T
+        else:
+            m = self.terms.values(x)
+        np.frombuffer(res[0], dtype=np.float64)[:] = m
+        return 0

@@ -238,6 +238,9 @@ class _EvaluatorTerms:
         self.weighting = problem.objective.weighting
         self.speeds = np.array([sc.speed_kmh / 3.6 for sc in scen])
         self.roads = [sc.road for sc in scen]
+        self.unique_speeds, self.speed_index = np.unique(self.speeds, return_inverse=True)
+        self.unique_roads = list(dict.fromkeys(self.roads))
+        self.road_index = np.array([self.unique_roads.index(road) for road in self.roads])
         labels = [(o.quantity, o.location) for o in self.ev.specs]
         acc_labels = [(ACCELERATION, loc) for loc in self.ev.acceleration_labels]
         # Each needed output's column in [ms, msw] side by side, in the NLP's order (dyn.keys).
@@ -270,12 +273,11 @@ class _EvaluatorTerms:
         if getattr(last, "x", None) is not None and np.array_equal(last.x, x):
             return last.m
         dk, dc = self._design(x)
-        ms = np.empty((len(self.speeds), self.ev.n_outputs))
-        msw = np.empty((len(self.speeds), len(self.ev.acceleration_labels)))
-        # One scenario at a time: each has its own road, mean_squares takes speeds x roads.
-        for p, (v, road) in enumerate(zip(self.speeds, self.roads)):
-            a, b = self.ev.mean_squares([v], [road], dk[None], dc[None], weighting=self.weighting)
-            ms[p], msw[p] = a[0, 0, 0], b[0, 0, 0]
+        # One call for every speed x road (one factorisation per frequency), then each
+        # scenario's own pair.
+        a, b = self.ev.mean_squares(self.unique_speeds, self.unique_roads, dk[None], dc[None],
+                                    weighting=self.weighting)
+        ms, msw = a[0, self.speed_index, self.road_index], b[0, self.speed_index, self.road_index]
         last.x, last.m = x.copy(), self._select(ms, msw)
         return last.m
 

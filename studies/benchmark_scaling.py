@@ -190,6 +190,10 @@ def main(argv=None) -> int:
               "the E y product (8 n_out r flops per frequency) dominates while r^2 < 3 n_out (r < 8 for "
               "24 outputs), the LU's 8 r^3 / 3 beyond; lane-by-lane row exchanges, where a frequency needs "
               "one, add time of order r^3 that the flop count leaves out.",
+              f"* Up to r = {kernel.SPECIALISED_MAX} every r has a kernel of its own (`kernel.get(r)`, r a "
+              "compile-time constant, so each output's sum over the design elements stays in registers); "
+              f"above it one kernel reads r at run time. The step between r = {kernel.SPECIALISED_MAX} and "
+              f"{kernel.SPECIALISED_MAX + 1} in the table is that switch.",
               "* Extra roads at the same speed cost only the weighted sums over frequency.", ""]
     (out / "scaling.md").write_text("\n".join(lines))
     write_json(out / "scaling.provenance.json", provenance(

@@ -87,4 +87,10 @@ def test_every_start_driver_keeps_the_shadow_prices(solved, workers):
     p, res = solved
     two = optimise(p, starts=[p.as_array(res.best.x)] * 2, n_jobs=2, workers=workers, **SETTINGS)
     assert len(two.limit_sensitivity) == len(res.limit_sensitivity) > 0
-    assert list(two.limit_sensitivity["setting"]) == list(res.limit_sensitivity["setting"])
+    # The same active settings with the same total effect. Not the same order: the seat's
+    # bump and rebound travel are equal, so their two constraints are one, and IPOPT splits
+    # its multiplier between them as its path decides (restarted at the optimum, the split
+    # differs from the run from the baseline in the 5th digit).
+    assert sorted(two.limit_sensitivity["setting"]) == sorted(res.limit_sensitivity["setting"])
+    assert two.limit_sensitivity["d_objective"].sum() == pytest.approx(res.limit_sensitivity["d_objective"].sum(),
+                                                                       rel=1e-4)

@@ -199,6 +199,11 @@ EQUIVALENT: dict[str, str] = {
        "dtype, as in transfer: the same values" for i in (5, 7)},
     "truckride.physics.iso2631.xǁ_Integratorǁcumulative__mutmut_24": "at a node f_i, side='left' takes segment "
         "i-1 up to its right end instead of segment i from its left end: the same integral (to rounding)",
+    # nlp
+    **{f"truckride.search.nlp.driver.x__start_designs__mutmut_{i}": "given starts converted without dtype: "
+       "DesignProblem.as_array converts them to float next, and fails alike on text" for i in (20, 22)},
+    "truckride.search.nlp.driver.x_latin_hypercube_starts__mutmut_2": "n = 0 then reaches the sampler, "
+        "whose 0 points give the same empty (0, n_variables) array",
 }
 
 #: What the figures of the last full report leave out, by module (printed under the table).

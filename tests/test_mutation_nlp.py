@@ -10,7 +10,7 @@ import pytest
 from truckride.problem.design import DesignProblem, Scenario, Variable
 from truckride.errors import ParameterError
 from truckride.search.nlp import latin_hypercube_starts, solver_options
-from truckride.search.nlp.driver import _casadi_error, _message
+from truckride.search.nlp.driver import _casadi_error, _check_run_options, _message, _start_designs
 from truckride.search.nlp.problem import _resolve_options
 
 
@@ -115,3 +115,44 @@ def test_run_messages():
     assert _message(h, 0, 0.3, 50).startswith("solver failed: IPOPT returned Invalid_Number_Detected (on 2 of 3 "
                                               "starts); no design was optimised")
     assert _message(h, 2, 0.3, 50).startswith("solver failed: boom (on 2 of 3 starts)")
+
+
+def test_latin_hypercube_default_seed_is_zero():
+    """Guards the documented default seed (0): a changed default would silently change every
+    study's start points."""
+    p = DesignProblem([Variable("seat.stiffness", 4e3, 16e3, "log")], [Scenario("smooth-highway", 60.0)])
+    np.testing.assert_array_equal(latin_hypercube_starts(p, 5), latin_hypercube_starts(p, 5, seed=0))
+
+
+def test_run_options_accept_the_documented_edges():
+    """Guards the edges of optimise's checks: n_jobs = -1 (all cores) and max_iter = 0 (evaluate
+    the starts only) are allowed; n_jobs = 0 or -2 and n_starts = 0 are not, and each refusal
+    names the field, the value and the rule."""
+    _check_run_options(1, -1, 0, 1e-8)
+    _check_run_options(1, 1, 0, 1e-8)
+    for args, field, value, rule in (((0, 1, 10, 1e-8), "n_starts", 0, "integer >= 1"),
+                                     ((1, 0, 10, 1e-8), "n_jobs", 0, "-1: all cores"),
+                                     ((1, -2, 10, 1e-8), "n_jobs", -2, "-1: all cores"),
+                                     ((1, 1, -1, 1e-8), "max_iter", -1, "integer >= 0"),
+                                     ((1, 1, 10, 0.0), "tol", 0.0, "finite number > 0")):
+        err = _error(_check_run_options, *args)
+        assert (err.field, err.value) == (field, value) and rule in err.allowed
+
+
+def test_start_designs_from_the_seed_and_the_given_points():
+    """Guards the start list: the baseline then n - 1 Latin hypercube points drawn with the
+    run's seed, labelled one each; given starts kept as given; an empty set of given starts
+    refused with the field named."""
+    p = DesignProblem([Variable("seat.stiffness", 4e3, 16e3, "log"), Variable("seat.damping", 400.0, 1600.0, "linear")],
+                      [Scenario("smooth-highway", 60.0)])
+    X0, names = _start_designs(p, 4, None, seed=7)
+    assert names == ["baseline", "lhs-0", "lhs-1", "lhs-2"]
+    np.testing.assert_array_equal(X0[0], p.baseline())
+    np.testing.assert_array_equal(X0[1:], latin_hypercube_starts(p, 3, seed=7))
+    assert not np.array_equal(_start_designs(p, 4, None, seed=8)[0], X0)
+    given = [[5e3, 500.0], [6e3, 700.0]]
+    X1, names1 = _start_designs(p, 4, given, seed=7)
+    np.testing.assert_array_equal(X1, np.array(given))
+    assert names1 == ["given-0", "given-1"]
+    err = _error(_start_designs, p, 4, np.empty((0, 2)), 7)
+    assert (err.field, err.value) == ("starts", "an empty array") and "at least one design" in err.allowed

@@ -109,7 +109,8 @@ SUBSETS: dict[str, list[str]] = {
              "_chunk_path", "_write_text_atomic", "_prepare_chunk_dir"],
     # The NLP's option handling, start points and messages; the formulation itself (RideNLP,
     # _Dynamics, the Woodbury frequency terms, optimise) builds CasADi functions for seconds to
-    # minutes per test. Not measured yet.
+    # minutes per test, and is checked against two independent paths (the NumPy evaluator and
+    # the symbolic formulations) in tests/test_nlp.py instead.
     "nlp": ["latin_hypercube_starts", "_message", "_casadi_error", "_check_run_options", "_start_designs"],
 }
 

@@ -107,6 +107,16 @@ SUBSETS: dict[str, list[str]] = {
     # the evaluation and result functions, whose tests evaluate grids for seconds per mutant.
     "grid": ["level_counts", "grid_levels", "grid_designs", "default_chunk_size", "_check_n_jobs",
              "_chunk_path", "_write_text_atomic", "_prepare_chunk_dir"],
+    # The design space, scenarios, limits and objective with their validation, and the metric
+    # path of a batch of designs (changes, statics, mean squares, the block of metrics). Left
+    # out: the configuration round trip (from_config, to_config, __getstate__), the cached
+    # lookups (base_model, _evaluator, catalogue, reference_state), whose tests build
+    # problems for seconds per mutant, and _limit, which runs when the module is imported
+    # (mutmut ties no test to it).
+    "design": ["Variable.*", "Scenario.*", "DesignLimits.*", "_check_dlc", "Objective.*",
+               "DesignProblem.check_bounds", "DesignProblem.as_array", "DesignProblem.element_map",
+               "DesignProblem._changes", "DesignProblem._static_view", "DesignProblem._mean_squares",
+               "DesignProblem._evaluate_block", "DesignProblem.evaluate_batch"],
     # The NLP's option handling, start points and messages; the formulation itself (RideNLP,
     # _Dynamics, the Woodbury frequency terms, optimise) builds CasADi functions for seconds to
     # minutes per test, and is checked against two independent paths (the NumPy evaluator and
@@ -200,6 +210,14 @@ EQUIVALENT: dict[str, str] = {
        "dtype, as in transfer: the same values" for i in (5, 7)},
     "truckride.physics.iso2631.xǁ_Integratorǁcumulative__mutmut_24": "at a node f_i, side='left' takes segment "
         "i-1 up to its right end instead of segment i from its left end: the same integral (to rounding)",
+    # design
+    **{f"truckride.problem.design.x\u01c1Variable\u01c1{fn}__mutmut_{i}": "the value converted without dtype: "
+       "integers and floats give the same arithmetic, and text fails in it as before"
+       for fn in ("to_unit", "from_unit") for i in (3, 5)},
+    "truckride.problem.design.x\u01c1DesignProblem\u01c1_static_view__mutmut_40": "static_offset does not "
+        "read its table argument (the offset is the reference extension less the extension)",
+    **{f"truckride.problem.design.x\u01c1DesignProblem\u01c1_evaluate_block__mutmut_{i}": "each margin is "
+       "already a float array or number; without dtype np.asarray keeps it as it is" for i in (121, 123)},
     # nlp
     **{f"truckride.search.nlp.driver.x__start_designs__mutmut_{i}": "given starts converted without dtype: "
        "DesignProblem.as_array converts them to float next, and fails alike on text" for i in (20, 22)},

@@ -222,3 +222,179 @@ def test_problem_designs_bounds_and_vehicles():
     assert p.vehicle({"seat.stiffness": 6e3}).seat.stiffness == 6e3
     err = _error(p.vehicle, [5e3, 900.0], "half")
     assert err.field == "load_case" and err.value == "half"
+
+
+# --------------------------------------------------------------------------- the metric block
+# Each test evaluates its own designs (not a shared fixture), so that mutation testing ties it
+# to the metric functions it reaches. References come from separate evaluations: one problem
+# per scenario, rebuilt vehicles through ``ride``, or the table's own per-scenario columns where
+# the combination rule is what is guarded.
+from truckride.problem.design import DesignProblem  # noqa: E402
+from truckride.physics.response import ride  # noqa: E402
+
+_TWO = ("seat.stiffness", "fifth_wheel.damping")
+
+
+def _two_variable_problem(scenarios=None, load_cases=None):
+    return DesignProblem(default_variables(names=_TWO), scenarios, load_cases=load_cases)
+
+
+def test_scenario_weighted_aw_equals_single_scenario_problems():
+    """Guards the weighting of the scenario-weighted a_w, aw = sqrt(sum w_s aw_s^2 / sum w_s)
+    (ISO 2631-1 clause 6.5 energy-equivalent combination by exposure share): each scenario's
+    a_w comes from a problem of that scenario alone; weights 1, 1, 0.5, 0.5 (sum 3) make a
+    product in place of the quotient, or a plain mean, wrong by far more than 1e-12."""
+    p = _two_variable_problem()
+    x = p.baseline() * np.array([0.7, 1.6])
+    row = p.evaluate(x)
+    num = 0.0
+    for s in p.scenarios:
+        single = DesignProblem(default_variables(names=_TWO), [s], load_cases={s.load_case: p.load_cases[s.load_case]})
+        aw_s = single.evaluate(x)["aw.seat"]
+        assert row[f"aw.seat@{s.label}"] == pytest.approx(aw_s, rel=1e-12)
+        num += s.weight * aw_s**2
+    assert sum(s.weight for s in p.scenarios) != 1.0
+    assert row["aw.seat"] == pytest.approx(math.sqrt(num / sum(s.weight for s in p.scenarios)), rel=1e-12)
+    assert row["objective"] == pytest.approx(row["aw.seat"], rel=1e-12)
+
+
+def test_dynamic_load_coefficients_equal_rebuilt_vehicles():
+    """Guards dlc_max@scenario = max over axles of RMS dynamic tyre force / static tyre load
+    (Cebon 1999, ch. 8) and dlc_max = its worst scenario: against ``ride`` on the vehicle
+    rebuilt at the design, whose DLC divides by its own static loads."""
+    p = _two_variable_problem()
+    x = p.baseline() * np.array([1.3, 0.6])
+    row = p.evaluate(x)
+    worst = 0.0
+    for s in p.scenarios:
+        res = ride(p.vehicle(x, s.load_case), s.road, s.speed_kmh, frequencies=p.frequencies)
+        want = max(res.dynamic_load_coefficient(a.name) for a in p.load_cases[s.load_case].axles)
+        assert row[f"dlc_max@{s.label}"] == pytest.approx(want, rel=1e-9)
+        worst = max(worst, want)
+    assert row["dlc_max"] == pytest.approx(worst, rel=1e-9)
+
+
+def test_component_aw_and_heights_combine_their_columns():
+    """Guards the aggregate columns: aw.components is the largest component a_w, and
+    coupling_height_change the largest |coupling height - first load case's|; pitch columns
+    are named by body (trailer, cab) per load case and differ between the load cases."""
+    p = _two_variable_problem()
+    X = np.vstack([p.baseline(), p.baseline() * np.array([0.5, 2.0])])
+    t = p.evaluate_batch(X)
+    comps = [c.name for c in p.base_vehicle.components]
+    assert len(comps) == 2
+    np.testing.assert_array_equal(t["aw.components"], t[[f"aw.{c}" for c in comps]].max(axis=1))
+    first = p.first_load_case
+    change = np.max([np.abs(t[f"height.coupling.{lc}"] - t[f"height.coupling.{first}"]) for lc in p.load_cases], axis=0)
+    assert np.all(change > 0)
+    np.testing.assert_array_equal(t["coupling_height_change"], change)
+    for lc in p.load_cases:
+        for body in ("trailer", "cab"):
+            assert np.isfinite(t[f"pitch.{body}.{lc}"]).all()
+    assert not np.allclose(t["pitch.trailer.laden"], t["pitch.trailer.unladen"])
+
+
+def test_component_aw_is_zero_without_components():
+    """Guards the no-component case: aw.components is 0 for a vehicle without components."""
+    import dataclasses
+    bare = dataclasses.replace(Vehicle.reference(), components=())
+    p = DesignProblem(default_variables(bare, names=_TWO), [Scenario("smooth-highway", 60.0)],
+                      load_cases={"laden": bare})
+    t = p.evaluate_batch(np.vstack([p.baseline(), p.baseline() * 1.2]))
+    np.testing.assert_array_equal(t["aw.components"], np.zeros(2))
+
+
+def test_upper_bounds_reach_the_margins():
+    """Guards the upper bounds' path into the block: a bound on the components' a_w adds the
+    margin (bound - value) / bound, with value from the same table."""
+    p = _two_variable_problem()
+    x = p.baseline()
+    plain = p.evaluate(x)
+    bounded = p.evaluate(x, upper_bounds={"aw.components": 0.7})
+    assert "margin.bound.aw.components" not in plain
+    assert bounded["margin.bound.aw.components"] == pytest.approx((0.7 - plain["aw.components"]) / 0.7, rel=1e-12)
+
+
+def test_load_case_without_scenarios_before_one_with():
+    """Guards the loop over load cases: a first load case without scenarios (its statics
+    still checked) must not stop the next one's dynamics. The unladen scenario's a_w equals a
+    problem of the unladen load case alone."""
+    lc = {"laden": Vehicle.reference(), "unladen": Vehicle.unladen()}
+    s = Scenario("smooth-highway", 60.0, load_case="unladen")
+    p = DesignProblem(default_variables(lc["laden"], names=_TWO), [s], load_cases=lc)
+    alone = DesignProblem(default_variables(lc["laden"], names=_TWO), [s], load_cases={"unladen": lc["unladen"]})
+    x = p.baseline()
+    assert p.evaluate(x)["aw.seat"] == pytest.approx(alone.evaluate(x)["aw.seat"], rel=1e-12)
+
+
+def test_damping_only_variable_keeps_the_base_stiffness():
+    """Guards the design changes: a variable set with an element's damping but not its
+    stiffness keeps the stiffness at the base value (the result equals ``ride`` on the vehicle
+    rebuilt with that damping)."""
+    s = Scenario("smooth-highway", 60.0)
+    p = DesignProblem(default_variables(names=("seat.damping",)), [s],
+                      load_cases={"laden": Vehicle.reference()})
+    c = 1.7 * p.baseline()[0]
+    res = ride(p.vehicle([c]), s.road, s.speed_kmh, frequencies=p.frequencies)
+    assert p.evaluate([c])["aw.seat"] == pytest.approx(res.weighted_rms("seat"), rel=1e-9)
+
+
+def test_dlc_limit_is_checked_for_type_and_range():
+    """Guards the DLC limit check: text, booleans, infinities and values outside (0, 1) are
+    refused with the field named (not a TypeError from math.isfinite)."""
+    from truckride.problem.design import _check_dlc
+    for bad in ("0.3", True, math.inf, 0.0, 1.0, -0.1):
+        err = _error(_check_dlc, "constraints.dlc_max", bad)
+        assert err.field == "constraints.dlc_max" and "(0, 1)" in err.allowed
+    _check_dlc("constraints.dlc_max", 0.3)
+
+
+def test_element_map_reaches_elements_after_the_tyres():
+    """Guards the element map over the whole element list: the tyres sit between the
+    suspensions and the component mounts, so skipping past a tyre must not end the scan.
+    Every default variable maps to its element's k or c; a tyre's never does."""
+    p = DesignProblem()
+    model = p.base_model(p.first_load_case)
+    kinds = [e.kind for e in model.elements]
+    assert kinds.index("tire") < kinds.index("component_mount")
+    mapping = dict(zip(p.names, p.element_map(model)))
+    assert mapping["component-2.damping"] == ("component-2.mount", "c")
+    assert mapping["seat.stiffness"] == ("seat", "k")
+    assert all(m is not None for m in mapping.values())
+    tyre = DesignProblem([Variable("steer.tire_stiffness", 5e5, 2e6)], [Scenario("smooth-highway", 60.0)])
+    assert tyre.element_map(model) == [None]
+
+
+def test_weighting_of_the_objective_reaches_the_evaluator():
+    """Guards the objective's weighting: with Wd (ISO 2631-1 Table 3, horizontal, here a
+    check of the path only) the seat a_w equals ``ride``'s weighted RMS with Wd, not Wk."""
+    from truckride.problem.design import Objective
+    s = Scenario("smooth-highway", 60.0)
+    lc = {"laden": Vehicle.reference()}
+    p = DesignProblem(default_variables(names=_TWO), [s], objective=Objective(weighting="Wd"), load_cases=lc)
+    x = p.baseline() * np.array([1.4, 0.8])
+    res = ride(p.vehicle(x), s.road, s.speed_kmh, frequencies=p.frequencies)
+    assert p.evaluate(x)["aw.seat"] == pytest.approx(res.weighted_rms("seat", "Wd"), rel=1e-9)
+    assert abs(res.weighted_rms("seat", "Wd") / res.weighted_rms("seat", "Wk") - 1) > 0.01
+
+
+def test_position_variable_path_equals_the_element_rate_path():
+    """Guards the path for variables that are not element rates (a component's position): the
+    vehicles are rebuilt per design and load case and their statics solved one by one. At the
+    position's baseline value the designs are those of an element-rate problem, whose statics
+    are a low-rank update of the base (the other path): every height, pitch, margin and a_w
+    must agree, in both load cases (1e-9: two solves of the same systems)."""
+    lc = {"laden": Vehicle.reference(), "unladen": Vehicle.unladen()}
+    scen = [Scenario("smooth-highway", 60.0), Scenario("smooth-highway", 60.0, load_case="unladen")]
+    rates = DesignProblem(default_variables(lc["laden"], names=_TWO), scen, load_cases=lc)
+    x0 = lc["laden"].get("component-1.x")
+    both = DesignProblem(default_variables(lc["laden"], names=_TWO) + [Variable("component-1.x", x0 - 1.0, x0 + 1.0)],
+                         scen, load_cases=lc)
+    assert rates.element_rates_only and not both.element_rates_only
+    X = np.vstack([rates.baseline(), rates.baseline() * np.array([0.6, 1.8])])
+    a = rates.evaluate_batch(X)
+    b = both.evaluate_batch(np.column_stack([X, np.full(len(X), x0)]))
+    cols = [c for c in a.columns if c.startswith(("height.", "pitch.", "margin.", "aw."))]
+    assert any(c.endswith(".unladen") for c in cols) and any("axle_load" in c for c in cols)
+    for c in cols:
+        np.testing.assert_allclose(b[c], a[c], rtol=1e-9, atol=1e-12, err_msg=c)

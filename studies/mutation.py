@@ -218,6 +218,24 @@ EQUIVALENT: dict[str, str] = {
         "read its table argument (the offset is the reference extension less the extension)",
     **{f"truckride.problem.design.x\u01c1DesignProblem\u01c1_evaluate_block__mutmut_{i}": "each margin is "
        "already a float array or number; without dtype np.asarray keeps it as it is" for i in (121, 123)},
+    **{f"truckride.problem.design.x\u01c1DesignProblem\u01c1_evaluate_block__mutmut_{i}": "the binding names "
+       "as a str array instead of objects: pandas stores the column as objects either way" for i in (145, 147)},
+    "truckride.problem.design.x\u01c1DesignProblem\u01c1_evaluate_block__mutmut_150": "evaluate_batch drops the "
+        "block's feasible column and recomputes it from min_margin",
+    "truckride.problem.design.x\u01c1DesignProblem\u01c1_static_view__mutmut_77": "the height points' keys "
+        "taken from the positions dict, which has the same keys",
+    **{f"truckride.problem.design.x\u01c1DesignProblem\u01c1as_array__mutmut_{i}": "a design kept in its own "
+       "dtype: integer designs give the same arithmetic (every later step converts to float)" for i in (18, 20)},
+    **{f"truckride.problem.design.x\u01c1DesignProblem\u01c1evaluate_batch__mutmut_{i}": "designs kept in "
+       "their own dtype: integer designs give the same arithmetic" for i in (5, 7)},
+    **{f"truckride.problem.design.x\u01c1DesignProblem\u01c1evaluate_batch__mutmut_{i}": "pandas' copy flag "
+       "changes only whether the table shares the value array's memory" for i in (44, 47, 48)},
+    "truckride.problem.design.x\u01c1DesignProblem\u01c1evaluate_batch__mutmut_1": "a default block of 4097 "
+        "designs instead of 4096: blocks only bound the memory",
+    "truckride.problem.design.x\u01c1DesignProblem\u01c1evaluate_batch__mutmut_21": "blocks started at every "
+        "design instead of every chunk-th: they overlap and rewrite the same values, only slower",
+    **{f"truckride.problem.design.x\u01c1DesignProblem\u01c1check_bounds__mutmut_{i}": "differs only for a "
+       "value exactly at a bound plus or minus its tolerance (1e-9 of the larger bound)" for i in (15, 17)},
     # nlp
     **{f"truckride.search.nlp.driver.x__start_designs__mutmut_{i}": "given starts converted without dtype: "
        "DesignProblem.as_array converts them to float next, and fails alike on text" for i in (20, 22)},

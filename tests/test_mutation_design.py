@@ -398,3 +398,45 @@ def test_position_variable_path_equals_the_element_rate_path():
     assert any(c.endswith(".unladen") for c in cols) and any("axle_load" in c for c in cols)
     for c in cols:
         np.testing.assert_allclose(b[c], a[c], rtol=1e-9, atol=1e-12, err_msg=c)
+
+
+def test_position_path_single_design_own_grid_and_weighting():
+    """Guards the rebuild path's options: one design (a batch of one), the problem's own
+    frequency grid (not the default) and its weighting (Wd) must reach every rebuilt
+    evaluator. Against the element-rate path on the same problem settings (1e-9)."""
+    from truckride.physics.response import FrequencyGrid
+    from truckride.problem.design import Objective
+    grid = FrequencyGrid(panels=12, order=6)
+    lc = {"laden": Vehicle.reference()}
+    s = [Scenario("iso8608-C", 70.0)]
+    kw = dict(objective=Objective(weighting="Wd"), load_cases=lc, frequencies=grid)
+    rates = DesignProblem(default_variables(lc["laden"], names=_TWO), s, **kw)
+    x0 = lc["laden"].get("component-2.x")
+    both = DesignProblem(default_variables(lc["laden"], names=_TWO) + [Variable("component-2.x", x0 - 1.0, x0 + 1.0)],
+                         s, **kw)
+    x = rates.baseline() * np.array([1.5, 0.7])
+    a, b = rates.evaluate(x), both.evaluate(np.append(x, x0))
+    for key in ("aw.seat", "aw.component-1", "dlc_max", "height.coupling.laden", "pitch.cab.laden"):
+        assert b[key] == pytest.approx(a[key], rel=1e-9, abs=1e-12), key
+    default_grid = DesignProblem(default_variables(lc["laden"], names=_TWO), s, objective=Objective(weighting="Wd"),
+                                 load_cases=lc)
+    assert abs(default_grid.evaluate(x)["aw.seat"] / a["aw.seat"] - 1) > 1e-6
+
+
+def test_scenario_accepts_slow_speeds_and_small_sigma_factors():
+    """Guards the scenario limits at their real edges: any speed > 0 km/h (0.5 km/h, a
+    manoeuvring yard) and any tyre sigma factor > 0 (0.5) are valid."""
+    assert Scenario("smooth-highway", 0.5).speed_kmh == 0.5
+    assert Scenario("smooth-highway", 60.0, tyre_sigma_factor=0.5).tyre_sigma_factor == 0.5
+
+
+def test_check_bounds_tolerance_edges():
+    """Guards the bounds check: a value one part in 1e10 outside a bound is inside the
+    tolerance (1e-9 of the larger bound), one part in 1e8 is not."""
+    p = _two_variable_problem()
+    lo, hi = p.lower, p.upper
+    p.check_bounds(np.vstack([lo, hi]))
+    p.check_bounds(np.vstack([lo - 1e-10 * hi, hi + 1e-10 * hi]))
+    for X in (np.vstack([lo - 1e-8 * hi]), np.vstack([hi + 1e-8 * hi])):
+        with pytest.raises(ParameterError, match="must lie within"):
+            p.check_bounds(X)

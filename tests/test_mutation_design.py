@@ -440,3 +440,22 @@ def test_check_bounds_tolerance_edges():
     for X in (np.vstack([lo - 1e-8 * hi]), np.vstack([hi + 1e-8 * hi])):
         with pytest.raises(ParameterError, match="must lie within"):
             p.check_bounds(X)
+
+
+def test_rebuild_path_batch_equals_designs_one_by_one():
+    """Guards the batched rebuild path: when a variable moves a height point (the cab's front
+    mount position moves the points the cab pitch is taken between), each design's pitch uses
+    its own points. A batch of two designs must give each design's heights and pitches as
+    evaluated alone (where the single-design branch is taken)."""
+    lc = {"laden": Vehicle.reference()}
+    x0 = lc["laden"].get("cab.front_mount.x")
+    p = DesignProblem([Variable("cab.front_mount.x", x0 - 0.09, x0 + 0.3, "linear")], [Scenario("smooth-highway", 60.0)],
+                      load_cases=lc)
+    X = np.array([[x0 - 0.08], [x0 + 0.25]])
+    batch = p.evaluate_batch(X)
+    cols = [c for c in batch.columns if c.startswith(("height.", "pitch."))]
+    assert not np.allclose(batch["pitch.cab.laden"][0], batch["pitch.cab.laden"][1])
+    for i in range(2):
+        alone = p.evaluate_batch(X[i:i + 1])
+        for c in cols:
+            assert batch[c][i] == pytest.approx(alone[c][0], rel=1e-12, abs=1e-15), (i, c)

@@ -727,7 +727,9 @@ class DesignProblem:
         else:                                   # positions may move with the design
             per = [point_heights(v, d, ref.vehicle, X_ref) for v, d in zip(vehicles, disp)]
             heights = {p: np.array([h[0][p] for h in per]) for p in per[0][0]}
-            xs = per[0][1]
+            # Each design's own point positions (a mount's x may be a variable), as arrays:
+            # attitude() takes them elementwise.
+            xs = {p: np.array([h[1][p] for h in per]) for p in per[0][1]}
         angles = {name: np.degrees(a) for name, a in attitude(heights, xs).items()}
         names = table.names
         tyre_N = {a.name: force[:, names.index(f"{a.name}.tire")] for a in model.vehicle.axles}

@@ -224,6 +224,8 @@ EQUIVALENT: dict[str, str] = {
         "block's feasible column and recomputes it from min_margin",
     "truckride.problem.design.x\u01c1DesignProblem\u01c1_static_view__mutmut_77": "the height points' keys "
         "taken from the positions dict, which has the same keys",
+    "truckride.problem.design.x\u01c1DesignProblem\u01c1_static_view__mutmut_76": "the height points' keys "
+        "taken from the second design: every design has the same points",
     **{f"truckride.problem.design.x\u01c1DesignProblem\u01c1as_array__mutmut_{i}": "a design kept in its own "
        "dtype: integer designs give the same arithmetic (every later step converts to float)" for i in (18, 20)},
     **{f"truckride.problem.design.x\u01c1DesignProblem\u01c1evaluate_batch__mutmut_{i}": "designs kept in "
@@ -245,6 +247,15 @@ EQUIVALENT: dict[str, str] = {
 
 #: What the figures of the last full report leave out, by module (printed under the table).
 NOTES = {
+    "design": "First run on the subset below, then two reruns of the survivors as tests were added "
+              "(the metric block against single-scenario problems, rebuilt vehicles and the other statics "
+              "path). The survivor `xs = per[1][1]` of `_static_view` pointed to a real bug: a batch of "
+              "rebuilt designs took every design's pitch between the first design's point positions (a "
+              "cab mount position as a variable gave -0.47 instead of -0.59 degrees). It is fixed, so that "
+              "mutant no longer exists in the code (its line shows as None), and "
+              "tests/test_mutation_design.py::test_rebuild_path_batch_equals_designs_one_by_one fails on "
+              "the old line. The _limit mutants have no tests because _limit runs at import; it is out of "
+              "the subset from now on.",
     "iso2631": "From the run at commit 7895e1d (its per-mutant statuses were not kept, only the counts "
                "and the survivors): the first run's survivors were run again after tests/test_iso2631.py "
                "gained the tests they pointed to (error fields and values, linear segments, band limits, "

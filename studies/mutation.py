@@ -52,7 +52,8 @@ MODULES: dict[str, list[str]] = {
     "model": ["tests/test_model.py", "tests/test_mutation_model.py", "tests/test_heights.py",
               "tests/test_properties.py", "tests/test_response.py"],
     "limits": ["tests/test_limits.py", "tests/test_mutation_limits.py"],
-    "nondominated": ["tests/test_pareto.py", "tests/test_mutation_pareto.py", "tests/test_grid.py"],
+    "nondominated": ["tests/test_pareto.py", "tests/test_mutation_pareto.py", "tests/test_mutation_nondominated.py",
+                     "tests/test_grid.py"],
     "pareto": ["tests/test_pareto.py", "tests/test_mutation_pareto.py", "tests/test_survivors.py"],
     "grid": ["tests/test_grid.py", "tests/test_mutation_grid.py", "tests/test_crash_safety.py", "tests/test_survivors.py"],
     "design": ["tests/test_design.py", "tests/test_mutation_design.py", "tests/test_survivors.py"],
@@ -74,11 +75,13 @@ def source_path(module: str) -> str:
 #: Tests left out of every module's runs: they start worker processes (loky, dask). loky keeps
 #: idle workers for 300 s as children of the process that started them, and when one started
 #: in mutmut's own test runs exits, mutmut's wait for its next mutant process gets that pid
-#: and stops with a KeyError (mutmut 3.10, workers/isolation.py). The tables they compare,
-#: serial against parallel, are also compared by tests that stay.
+#: and stops with a KeyError (mutmut 3.10, workers/isolation.py); a dask cluster started in a
+#: forked mutant process hangs there (mutmut waits for it for good). The tables they compare,
+#: serial against parallel, or resumed against uninterrupted, are also compared by tests that stay.
 DESELECT = (
     "tests/test_properties.py::test_grid_table_independent_of_chunk_size_and_workers",
     "tests/test_grid.py::test_dask_cluster_loky_and_sequential_give_identical_tables",
+    "tests/test_grid.py::test_dask_worker_killed_mid_grid_gives_the_uninterrupted_table",
     "tests/test_nlp.py::test_default_problem_multistart_in_processes_beats_grid",
     "tests/test_nlp.py::test_parallel_starts_equal_serial",
 )
@@ -347,6 +350,9 @@ def rerun_survivors(module: str) -> dict:
         return previous
     shutil.copytree(ROOT / "tests", work / "tests", dirs_exist_ok=True,
                     ignore=shutil.ignore_patterns("__pycache__", "*.pyc"))
+    # The test files or deselections may have changed since the first run (a new
+    # tests/test_mutation_<module>.py): mutmut reads its test selection from this file.
+    (work / "pyproject.toml").write_text(_config(module))
     t0 = time.perf_counter()
     with open(work / "mutmut-rerun.log", "w") as log:
         _mutmut(work, "run", "--max-children", "1", *names, log=log)

@@ -202,6 +202,17 @@ EQUIVALENT: dict[str, str] = {
        "dtype, as in transfer: the same values" for i in (5, 7)},
     "truckride.physics.iso2631.xǁ_Integratorǁcumulative__mutmut_24": "at a node f_i, side='left' takes segment "
         "i-1 up to its right end instead of segment i from its left end: the same integral (to rounding)",
+    # nondominated
+    "truckride.search.nondominated.x_non_dominated_mask__mutmut_1": "a default block of 513 rows instead of "
+        "512: the block only bounds the memory; every block size gives the same mask (tests compare "
+        "blocks 1 to 512 against the pairwise definition)",
+    "truckride.search.nondominated.x_non_dominated_mask__mutmut_43": "breaks ties in the coordinate sum by the "
+        "columns in the other order: any order puts a dominator first (at the first column where the two "
+        "differ, the dominator's value is the smaller), which is all the sweep needs",
+    "truckride.search.nondominated.x_non_dominated_mask__mutmut_81": "ok = instead of ok &=: ok is all True "
+        "just above, so both give the same array",
+    "truckride.search.nondominated.x_non_dominated_mask__mutmut_107": "assigns None instead of False into a "
+        "boolean array, which NumPy stores as False",
 }
 
 #: What the figures of the last full report leave out, by module (printed under the table).
@@ -345,7 +356,9 @@ def rerun_survivors(module: str) -> dict:
     if not (work / "mutants").is_dir():
         raise SystemExit(f"{module}: no finished run in {work} to rerun; run the module first")
     previous = _load_results()[module]
-    names = [s["name"] for s in previous["survivors"] if s["name"] not in EQUIVALENT]
+    # Timeouts count as killed (a mutant that makes the tests run past mutmut's limit, such as
+    # an endless or quadratic loop) and would only use up that limit again.
+    names = [s["name"] for s in previous["survivors"] if s["name"] not in EQUIVALENT and s["status"] != "timeout"]
     if not names:
         return previous
     shutil.copytree(ROOT / "tests", work / "tests", dirs_exist_ok=True,
@@ -526,13 +539,15 @@ def write_report(results: dict[str, dict], out: Path) -> None:
         if module not in results:
             continue
         live_surv = [s for s in results[module]["survivors"] if s["name"] not in EQUIVALENT]
-        lines.append(f"### {module} ({len(live_surv)})")
+        survived = [s for s in live_surv if s["status"] != "timeout"]
+        lines.append(f"### {module} ({len(survived)})")
         lines.append("")
-        if not live_surv:
+        if not survived:
             lines += ["None.", ""]
         for s in live_surv:
             diff = s["diff"].replace("`", "'").replace("\n", " / ")
-            lines.append(f"- `{source_path(module)}:{s['line']}` {s['status']}: `{diff}` ({s['name']})")
+            status = "timeout (counted as killed)" if s["status"] == "timeout" else s["status"]
+            lines.append(f"- `{source_path(module)}:{s['line']}` {status}: `{diff}` ({s['name']})")
         lines.append("")
     lines += ["## Equivalent mutants", ""]
     eq = [(m, s) for m in PHYSICS_FIRST if m in results for s in results[m]["survivors"]

@@ -109,7 +109,7 @@ SUBSETS: dict[str, list[str]] = {
     # Grid construction, chunk bookkeeping and the pick of the best row. Left out: run_grid and
     # the evaluation and result functions, whose tests evaluate grids for seconds per mutant.
     "grid": ["level_counts", "grid_levels", "grid_designs", "default_chunk_size", "_check_n_jobs",
-             "_chunk_path", "_write_text_atomic", "_prepare_chunk_dir"],
+             "_chunk_path", "_write_bytes_atomic", "_prepare_chunk_dir"],
     # The NLP's option handling, start points and messages; the formulation itself (RideNLP,
     # _Dynamics, the Woodbury frequency terms, optimise) builds CasADi functions for seconds to
     # minutes per test. Not measured yet.

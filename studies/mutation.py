@@ -213,6 +213,19 @@ EQUIVALENT: dict[str, str] = {
         "just above, so both give the same array",
     "truckride.search.nondominated.x_non_dominated_mask__mutmut_107": "assigns None instead of False into a "
         "boolean array, which NumPy stores as False",
+    # pareto
+    **{f"truckride.search.pareto.x_knee__mutmut_{i}": "a span of 2 instead of 1 where an axis is constant: "
+       "its scaled values are 0 either way (0 / 1 = 0 / 2)" for i in (32, 36)},
+    **{f"truckride.search.pareto.x_knee__mutmut_{i}": "adds u[a] instead of subtracting it: a is the least-x "
+       "extreme, so u[a] = 0 exactly" for i in (55, 82)},
+    **{f"truckride.search.pareto.x_knee__mutmut_{i}": "changes the flip of the normal, which never happens: "
+       "with a = (0, v_a) and b = (u_b, 0) after scaling, the normal's product with the ideal point's "
+       "direction is u_b v_a / |b - a| > 0 whenever a != b" for i in (76, 78, 79)},
+    "truckride.search.pareto.x_knee__mutmut_88": ">= instead of > 1e-12: differs only where the largest "
+        "distance is exactly 1e-12",
+    "truckride.search.pareto.x_sweep_front__mutmut_4": "astype(None) makes bound_met float64, and pandas' & "
+        "counts a non-zero float as True, as astype(bool) does: the same rows for the bool (or 0/1) column "
+        "epsilon_sweep writes",
 }
 
 #: What the figures of the last full report leave out, by module (printed under the table).

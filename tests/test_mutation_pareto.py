@@ -188,3 +188,140 @@ def test_sweep_front_keeps_feasible_bound_meeting_points():
                       "bound_met": [True, True, True, False, True, True]})
     assert list(sweep_front(s, "st").index) == [0, 1, 5]
     assert list(sweep_front(s.rename(columns={"aw.seat": "c"}), "st", comfort="c").index) == [0, 1, 5]
+
+
+def knee_by_cross_products(front, x, y, senses=("min", "min")):
+    """The knee by its definition, computed apart from the module: both axes scaled to [0, 1]
+    over the finite rows, the extremes a (least x, then least y) and b (least y, then least x),
+    each point's distance from the line ab as the 2-D cross product (b - a) x (p - a) / |b - a|,
+    counted positive on the side of the ideal point (0, 0); the point farthest on that side,
+    else (no point beyond 1e-12) the one nearest the ideal point. Returns the row's label."""
+    sign = {"min": 1.0, "max": -1.0}
+    pts = [(lab, sign[senses[0]] * float(px), sign[senses[1]] * float(py))
+           for lab, px, py in zip(front.index, front[x], front[y])]
+    pts = [p for p in pts if math.isfinite(p[1]) and math.isfinite(p[2])]
+    xs, ys = [p[1] for p in pts], [p[2] for p in pts]
+    sx, sy = (max(xs) - min(xs)) or 1.0, (max(ys) - min(ys)) or 1.0
+    scaled = [(lab, (px - min(xs)) / sx, (py - min(ys)) / sy) for lab, px, py in pts]
+    a = min(scaled, key=lambda p: (p[1], p[2]))
+    b = min(scaled, key=lambda p: (p[2], p[1]))
+    ex, ey = b[1] - a[1], b[2] - a[2]
+    length = math.hypot(ex, ey)
+    best, best_d = None, -math.inf
+    if length > 0:
+        ideal_side = math.copysign(1.0, ex * (0.0 - a[2]) - ey * (0.0 - a[1]))
+        for lab, px, py in scaled:
+            d = ideal_side * (ex * (py - a[2]) - ey * (px - a[1])) / length
+            if d > best_d:
+                best, best_d = lab, d
+    if best_d > 1e-12:
+        return best
+    return min(scaled, key=lambda p: math.hypot(p[1], p[2]))[0]
+
+
+def test_knee_where_the_bulge_is_not_the_point_nearest_the_ideal():
+    """Guards the knee's chord distance itself (its sign, the normal, the scaling, the 1e-12
+    threshold and the pick of the largest): on (0, 1), (0.05, 0.6), (0.4, 0.4), (1, 0) the
+    farthest point inside the chord x + y = 1 is (0.05, 0.6) (distance 0.35 / sqrt 2 against
+    0.2 / sqrt 2), while the nearest to the ideal point is (0.4, 0.4) (0.566 against 0.602),
+    so a knee that fell back, or measured the wrong distance, picks another point."""
+    f = pd.DataFrame({"x": [0.0, 0.05, 0.4, 1.0], "y": [1.0, 0.6, 0.4, 0.0]}, index=list("abcd"))
+    assert knee(f, "x", "y").name == "b" == knee_by_cross_products(f, "x", "y")
+    # Different units on each axis: the scaling to [0, 1] makes them irrelevant.
+    g = f.assign(x=f["x"] * 2e4 + 3e3, y=f["y"] * 0.01 + 0.02)
+    assert knee(g, "x", "y").name == "b"
+    assert knee(g.iloc[::-1], "x", "y").name == "b"
+
+
+def test_knee_fallback_with_offset_axes_and_a_nan_row():
+    """Guards the fallback's distance to the ideal point: it is measured from each axis's
+    minimum (a shift of the data must not move the pick), and rows with a NaN are never picked
+    (their distance is +inf, not a value argmin cannot compare). Points on a straight line:
+    after scaling, (0.5, 0.5) is the nearest to (0, 0)."""
+    line = pd.DataFrame({"x": [5.0, 5.5, 6.0], "y": [12.0, 11.0, 10.0]}, index=list("pqr"))
+    assert knee(line, "x", "y").name == "q" == knee_by_cross_products(line, "x", "y")
+    with_nan = pd.concat([line, pd.DataFrame({"x": [math.nan], "y": [0.0]}, index=["z"])])
+    assert knee(with_nan, "x", "y").name == "q"
+    assert knee(pd.concat([with_nan.iloc[[3]], with_nan.iloc[:3]]), "x", "y").name == "q"
+
+
+def test_knee_degenerate_fronts_need_no_division_by_zero():
+    """Guards the degenerate cases: a single point, identical points or a constant axis have
+    no chord (its length is 0) and must go straight to the fallback, without a 0/0 and its
+    RuntimeWarning."""
+    import warnings
+    cases = [pd.DataFrame({"x": [1.0], "y": [2.0]}, index=["only"]),
+             pd.DataFrame({"x": [1.0, 1.0], "y": [2.0, 2.0]}, index=["m", "n"]),
+             pd.DataFrame({"x": [1.0, 1.0, 1.0], "y": [3.0, 2.0, 4.0]}, index=["u", "v", "w"])]
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        assert [knee(c, "x", "y").name for c in cases] == ["only", "m", "v"]
+    assert [knee_by_cross_products(c, "x", "y") for c in cases] == ["only", "m", "v"]
+
+
+def test_knee_with_dominated_rows_against_the_definition():
+    """Guards the chord's end points and its normal when the table holds dominated rows (which
+    the docstring allows): they stretch the scaled axes, so the extremes need not be (0, 1) and
+    (1, 0), the chord can be shorter than 1 and the ideal point's side must come from the
+    extremes themselves. Random clouds, compared with the cross-product definition; and a hand
+    case whose chord from (0, 0.6) to (0.6, 0) is shorter than 1."""
+    rng = np.random.default_rng(5)
+    for trial in range(60):
+        n = int(rng.integers(3, 12))
+        pts = rng.random((n, 2)) * [rng.choice([1.0, 1e3]), rng.choice([1.0, 1e-2])] + rng.normal(0, 5, 2)
+        f = pd.DataFrame(pts, columns=["x", "y"], index=[f"r{i}" for i in range(n)])
+        for senses in (("min", "min"), ("max", "min")):
+            assert knee(f, "x", "y", senses=senses).name == knee_by_cross_products(f, "x", "y", senses), \
+                (trial, senses)
+    hand = pd.DataFrame({"x": [0.0, 0.6, 0.25, 0.05, 1.0], "y": [0.6, 0.0, 0.25, 0.4, 1.0]},
+                        index=["A", "B", "D1", "D2", "C"])
+    # D2 lies farther inside the chord x + y = 0.6 (0.15 / sqrt 2) than D1 (0.1 / sqrt 2),
+    # but D1 is nearer the ideal point.
+    assert knee(hand, "x", "y").name == "D2" == knee_by_cross_products(hand, "x", "y")
+    # A short chord from (0, 1e-3) to (1e-4, 0) and a point 1e-8 inside it: still a bulge.
+    tiny = pd.DataFrame({"x": [0.0, 1e-4, 0.5e-4, 1.0], "y": [1e-3, 0.0, 0.5e-3 - 1e-8, 1.0]},
+                        index=["A", "B", "D", "C"])
+    assert knee(tiny, "x", "y").name == "D" == knee_by_cross_products(tiny, "x", "y")
+
+
+def test_baseline_position_on_one_point_and_empty_fronts():
+    """Guards the empty-front shortcut: it must take only an empty front (a one-point front is
+    compared like any other) and return a real bool and an empty table (the JSON summary reads
+    its length)."""
+    one = pd.DataFrame({"aw": [0.3], "st": [0.02]}, index=["k"])
+    pos = baseline_position(one, {"aw": 0.5, "st": 0.03}, "aw", "st")
+    assert pos.dominated is True and list(pos.dominated_by.index) == ["k"]
+    assert pos.best_at_equal_other.name == "k" and pos.comfort_gain == pytest.approx(0.2, abs=1e-15)
+    empty = baseline_position(one.iloc[:0], {"aw": 0.5, "st": 0.03}, "aw", "st")
+    assert empty.dominated is False and len(empty.dominated_by) == 0 and empty.best_at_equal_other is None
+    assert (empty.x, empty.y) == ("aw", "st")
+    assert math.isnan(empty.comfort_gain) and math.isnan(empty.comfort_gain_pct)
+    d = empty.to_dict()
+    assert d["x"] == "aw" and d["y"] == "st" and d["n_dominating"] == 0 and d["dominated_by"] == []
+    assert math.isnan(d["comfort_gain"]) and math.isnan(d["comfort_gain_pct"])
+
+
+def test_baseline_best_point_at_equal_other_by_hand():
+    """Guards the pick of the best comfort among the front points whose other value is equal
+    to or better than the baseline's: the least comfort value wherever it stands in the front's
+    row order; "equal" including exact equality when rtol = 0; and rtol relative to the
+    baseline's value (rtol * |y|, so a 5e-7 relative excess counts at y = 100 as at y = 0.03)."""
+    front = pd.DataFrame({"aw": [0.30, 0.35, 0.45, 0.60], "st": [0.040, 0.030, 0.020, 0.010]},
+                         index=["a", "b", "c", "d"])
+    for order in (front, front.iloc[::-1], front.iloc[[2, 3, 1, 0]]):
+        pos = baseline_position(order, {"aw": 0.5, "st": 0.03}, "aw", "st")
+        assert pos.best_at_equal_other.name == "b" and pos.comfort_gain == pytest.approx(0.15, abs=1e-15)
+    exact = baseline_position(front, {"aw": 0.5, "st": 0.03}, "aw", "st", rtol=0.0)
+    assert exact.best_at_equal_other.name == "b"
+    big = pd.DataFrame({"aw": [0.30, 0.40], "st": [100.00005, 120.0]}, index=["p", "q"])
+    assert baseline_position(big, {"aw": 0.5, "st": 100.0}, "aw", "st").best_at_equal_other.name == "p"
+    assert baseline_position(big, {"aw": 0.5, "st": 100.0}, "aw", "st", rtol=1e-7).best_at_equal_other is None
+    small = front.assign(st=front["st"] * (1 + 5e-7))
+    assert baseline_position(small, {"aw": 0.5, "st": 0.03}, "aw", "st").best_at_equal_other.name == "b"
+
+
+def test_sweep_bounds_skip_missing_values():
+    """Guards the float conversion of the values a sweep's bounds are spread over: None (a
+    missing value) is skipped like NaN, and numbers given as text count as numbers."""
+    np.testing.assert_array_equal(sweep_bounds([3.0, None, 1.0], 3), [1.0, 2.0, 3.0])
+    np.testing.assert_array_equal(sweep_bounds(["0.5", "2.5"], 3), [0.5, 1.5, 2.5])

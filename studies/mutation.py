@@ -245,6 +245,18 @@ NOTES = {
                 "order: the error checks, FrequencyGrid, RideEvaluator's option handling and the start "
                 "of mean_squares); the other 476 are not counted. tests/test_mutation_response.py was "
                 "in place from the start.",
+    "nondominated": "The first run (without tests/test_mutation_nondominated.py) left 4 non-equivalent "
+                    "survivors, all killed on the rerun with it (boolean and integer objectives, None and "
+                    "text in a list of rows, a dominator whose rounded coordinate sum ties in a later "
+                    "block). 9 of the first run's 14.7 min went to one mutant (the block loop without its "
+                    "step: the same mask, but each row starts a block of its own) running until mutmut's "
+                    "time limit; it counts as killed (timeout).",
+    "pareto": "The first run (with tests/test_mutation_pareto.py's first eight tests) left 38 survivors, "
+              "29 of them not equivalent; the rerun after that file gained the tests they pointed to (the "
+              "knee against a cross-product definition where the largest bulge is not the point nearest "
+              "the ideal one, with offset axes, degenerate fronts and dominated rows; the baseline on "
+              "empty and one-point fronts; the best point at an equal other value in any row order and "
+              "with a relative tolerance; NaN-free sweep bounds from None and text) killed them all.",
     "model": "First run, with tests/test_mutation_model.py's first five tests (energy shares against a "
              "second eigensolver, the overdamped pair, the statics fields and reference, cab points) and "
              "tests/test_heights.py. The tests added after it for its survivors (travel names and "
@@ -401,7 +413,7 @@ def merge_rerun(previous: dict, rerun_result: dict, rerun_s: float, names) -> di
                                  [s for s in rerun_result["survivors"] if s["name"] in names],
                                  key=lambda s: s["name"])
     result["first_run_killed"] = (previous.get("first_run_killed")
-                                  or sum(st == "killed" for st in previous["statuses"].values()))
+                                  or sum(st in ("killed", "timeout") for st in previous["statuses"].values()))
     result["rerun_s"] = rerun_s + previous.get("rerun_s", 0.0)
     result["rerun_survivors"] = len(names)
     result["functions"] = previous.get("functions", [])

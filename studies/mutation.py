@@ -112,7 +112,8 @@ SUBSETS: dict[str, list[str]] = {
              "_chunk_path", "_write_bytes_atomic", "_prepare_chunk_dir"],
     # The NLP's option handling, start points and messages; the formulation itself (RideNLP,
     # _Dynamics, the Woodbury frequency terms, optimise) builds CasADi functions for seconds to
-    # minutes per test. Not measured yet.
+    # minutes per test, and is checked against two independent paths (the NumPy evaluator and
+    # the symbolic formulations) in tests/test_nlp.py instead.
     "nlp": ["latin_hypercube_starts", "_message", "_casadi_error", "_check_run_options", "_start_designs"],
 }
 
@@ -226,6 +227,11 @@ EQUIVALENT: dict[str, str] = {
     "truckride.search.pareto.x_sweep_front__mutmut_4": "astype(None) makes bound_met float64, and pandas' & "
         "counts a non-zero float as True, as astype(bool) does: the same rows for the bool (or 0/1) column "
         "epsilon_sweep writes",
+    # nlp
+    **{f"truckride.search.nlp.driver.x__start_designs__mutmut_{i}": "given starts converted without dtype: "
+       "DesignProblem.as_array converts them to float next, and fails alike on text" for i in (20, 22)},
+    "truckride.search.nlp.driver.x_latin_hypercube_starts__mutmut_2": "n = 0 then reaches the sampler, "
+        "whose 0 points give the same empty (0, n_variables) array",
 }
 
 #: What the figures of the last full report leave out, by module (printed under the table).

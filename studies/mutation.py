@@ -227,6 +227,16 @@ EQUIVALENT: dict[str, str] = {
     "truckride.search.pareto.x_sweep_front__mutmut_4": "astype(None) makes bound_met float64, and pandas' & "
         "counts a non-zero float as True, as astype(bool) does: the same rows for the bool (or 0/1) column "
         "epsilon_sweep writes",
+    # grid
+    **{f"truckride.search.grid.x_grid_designs__mutmut_{i}": "the product of the levels converted without "
+       "dtype: Variable.level_values returns float arrays, so the array is float64 anyway" for i in (30, 32)},
+    **{f"truckride.search.grid.x_grid_designs__mutmut_{i}": "changes the empty-grid error, which cannot be "
+       "raised: every variable has >= 1 level (Variable and level_counts check it), so a full grid has a "
+       "row and a one-at-a-time grid its base row" for i in range(74, 81)},
+    **{f"truckride.search.grid.x__prepare_chunk_dir__mutmut_{i}": "the manifest's JSON indentation: "
+       "whitespace only, read back by json.loads to the same dict" for i in (41, 43, 44)},
+    "truckride.search.grid.x__check_n_jobs__mutmut_27": "n_jobs >= 0 instead of > 0: n_jobs = 0 is refused "
+        "just above, so the two agree for every value that reaches the line",
     # nlp
     **{f"truckride.search.nlp.driver.x__start_designs__mutmut_{i}": "given starts converted without dtype: "
        "DesignProblem.as_array converts them to float next, and fails alike on text" for i in (20, 22)},
@@ -263,6 +273,10 @@ NOTES = {
               "the ideal one, with offset axes, degenerate fronts and dominated rows; the baseline on "
               "empty and one-point fronts; the best point at an equal other value in any row order and "
               "with a relative tolerance; NaN-free sweep bounds from None and text) killed them all.",
+    "grid": "The subset below. The first run left 15 survivors, 13 of them equivalent (7 on the empty-grid "
+            "error that no grid can reach); tests/test_mutation_grid.py then gained the two tests they "
+            "pointed to (the design limit is inclusive; an unknown core count is one core), run on the "
+            "rerun.",
     "model": "First run, with tests/test_mutation_model.py's first five tests (energy shares against a "
              "second eigensolver, the overdamped pair, the statics fields and reference, cab points) and "
              "tests/test_heights.py. The tests added after it for its survivors (travel names and "

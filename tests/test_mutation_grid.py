@@ -169,3 +169,24 @@ def test_prepare_chunk_dir_cases(tmp_path):
     (d / "chunk-000003.csv.tmp").write_text("half")
     G._prepare_chunk_dir(d, man, restart=False)
     assert [p.name for p in d.iterdir()] == ["manifest.json"]
+
+
+def test_design_limit_is_inclusive(problem, monkeypatch):
+    """Guards the grid size limit: MAX_DESIGNS designs are still allowed, one more is refused
+    (the 3 x 2 grid of the fixture against a limit of 6, then 5; the module's limit is lowered
+    so that the edge needs no five-million-row table)."""
+    monkeypatch.setattr(G, "MAX_DESIGNS", 6)
+    assert len(G.grid_designs(problem)) == 6
+    monkeypatch.setattr(G, "MAX_DESIGNS", 5)
+    err = _error(G.grid_designs, problem)
+    assert err.field == "levels" and "give 6 designs; at most 5" in err.allowed
+
+
+def test_n_jobs_when_the_core_count_is_unknown(monkeypatch):
+    """Guards the fallback core count: os.cpu_count() may return None (the count cannot be
+    determined), and then the machine is taken to have one core, so -1 gives one worker and
+    -2 is refused."""
+    monkeypatch.setattr(os, "cpu_count", lambda: None)
+    assert G._check_n_jobs(-1) == 1 and G._check_n_jobs(3) == 3
+    err = _error(G._check_n_jobs, -2)
+    assert err.field == "n_jobs" and err.value == -2 and "down to -1" in err.allowed

@@ -273,10 +273,11 @@ NOTES = {
               "the ideal one, with offset axes, degenerate fronts and dominated rows; the baseline on "
               "empty and one-point fronts; the best point at an equal other value in any row order and "
               "with a relative tolerance; NaN-free sweep bounds from None and text) killed them all.",
-    "grid": "The subset below. The first run left 15 survivors, 13 of them equivalent (7 on the empty-grid "
-            "error that no grid can reach); tests/test_mutation_grid.py then gained the two tests they "
-            "pointed to (the design limit is inclusive; an unknown core count is one core), run on the "
-            "rerun.",
+    "grid": "The first run of the subset below left 15 survivors, 13 of them equivalent (7 on the "
+            "empty-grid error that no grid can reach); the other 2 were killed on the rerun after "
+            "tests/test_mutation_grid.py gained the tests they pointed to (the design limit is inclusive; "
+            "an unknown core count is one core). Both runs shared the 2 cores with another module's "
+            "mutation run.",
     "model": "First run, with tests/test_mutation_model.py's first five tests (energy shares against a "
              "second eigensolver, the overdamped pair, the statics fields and reference, cab points) and "
              "tests/test_heights.py. The tests added after it for its survivors (travel names and "
@@ -588,7 +589,8 @@ def write_report(results: dict[str, dict], out: Path) -> None:
         lines.append(f"### {module} ({len(survived)})")
         lines.append("")
         if not survived:
-            lines += ["None.", ""]
+            lines += ["None." if not live_surv else "None. Mutants that ran past mutmut's time limit (counted "
+                      "as killed):", ""]
         for s in live_surv:
             diff = s["diff"].replace("`", "'").replace("\n", " / ")
             status = "timeout (counted as killed)" if s["status"] == "timeout" else s["status"]

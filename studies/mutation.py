@@ -52,7 +52,8 @@ MODULES: dict[str, list[str]] = {
     "model": ["tests/test_model.py", "tests/test_mutation_model.py", "tests/test_heights.py",
               "tests/test_properties.py", "tests/test_response.py"],
     "limits": ["tests/test_limits.py", "tests/test_mutation_limits.py"],
-    "nondominated": ["tests/test_pareto.py", "tests/test_mutation_pareto.py", "tests/test_grid.py"],
+    "nondominated": ["tests/test_pareto.py", "tests/test_mutation_pareto.py", "tests/test_mutation_nondominated.py",
+                     "tests/test_grid.py"],
     "pareto": ["tests/test_pareto.py", "tests/test_mutation_pareto.py", "tests/test_survivors.py"],
     "grid": ["tests/test_grid.py", "tests/test_mutation_grid.py", "tests/test_crash_safety.py", "tests/test_survivors.py"],
     "design": ["tests/test_design.py", "tests/test_mutation_design.py", "tests/test_survivors.py"],
@@ -74,11 +75,13 @@ def source_path(module: str) -> str:
 #: Tests left out of every module's runs: they start worker processes (loky, dask). loky keeps
 #: idle workers for 300 s as children of the process that started them, and when one started
 #: in mutmut's own test runs exits, mutmut's wait for its next mutant process gets that pid
-#: and stops with a KeyError (mutmut 3.10, workers/isolation.py). The tables they compare,
-#: serial against parallel, are also compared by tests that stay.
+#: and stops with a KeyError (mutmut 3.10, workers/isolation.py); a dask cluster started in a
+#: forked mutant process hangs there (mutmut waits for it for good). The tables they compare,
+#: serial against parallel, or resumed against uninterrupted, are also compared by tests that stay.
 DESELECT = (
     "tests/test_properties.py::test_grid_table_independent_of_chunk_size_and_workers",
     "tests/test_grid.py::test_dask_cluster_loky_and_sequential_give_identical_tables",
+    "tests/test_grid.py::test_dask_worker_killed_mid_grid_gives_the_uninterrupted_table",
     "tests/test_nlp.py::test_default_problem_multistart_in_processes_beats_grid",
     "tests/test_nlp.py::test_parallel_starts_equal_serial",
 )
@@ -106,7 +109,7 @@ SUBSETS: dict[str, list[str]] = {
     # Grid construction, chunk bookkeeping and the pick of the best row. Left out: run_grid and
     # the evaluation and result functions, whose tests evaluate grids for seconds per mutant.
     "grid": ["level_counts", "grid_levels", "grid_designs", "default_chunk_size", "_check_n_jobs",
-             "_chunk_path", "_write_text_atomic", "_prepare_chunk_dir"],
+             "_chunk_path", "_write_bytes_atomic", "_prepare_chunk_dir"],
     # The design space, scenarios, limits and objective with their validation, and the metric
     # path of a batch of designs (changes, statics, mean squares, the block of metrics). Left
     # out: the configuration round trip (from_config, to_config, __getstate__), the cached
@@ -210,6 +213,40 @@ EQUIVALENT: dict[str, str] = {
        "dtype, as in transfer: the same values" for i in (5, 7)},
     "truckride.physics.iso2631.xǁ_Integratorǁcumulative__mutmut_24": "at a node f_i, side='left' takes segment "
         "i-1 up to its right end instead of segment i from its left end: the same integral (to rounding)",
+    # nondominated
+    "truckride.search.nondominated.x_non_dominated_mask__mutmut_1": "a default block of 513 rows instead of "
+        "512: the block only bounds the memory; every block size gives the same mask (tests compare "
+        "blocks 1 to 512 against the pairwise definition)",
+    "truckride.search.nondominated.x_non_dominated_mask__mutmut_43": "breaks ties in the coordinate sum by the "
+        "columns in the other order: any order puts a dominator first (at the first column where the two "
+        "differ, the dominator's value is the smaller), which is all the sweep needs",
+    "truckride.search.nondominated.x_non_dominated_mask__mutmut_81": "ok = instead of ok &=: ok is all True "
+        "just above, so both give the same array",
+    "truckride.search.nondominated.x_non_dominated_mask__mutmut_107": "assigns None instead of False into a "
+        "boolean array, which NumPy stores as False",
+    # pareto
+    **{f"truckride.search.pareto.x_knee__mutmut_{i}": "a span of 2 instead of 1 where an axis is constant: "
+       "its scaled values are 0 either way (0 / 1 = 0 / 2)" for i in (32, 36)},
+    **{f"truckride.search.pareto.x_knee__mutmut_{i}": "adds u[a] instead of subtracting it: a is the least-x "
+       "extreme, so u[a] = 0 exactly" for i in (55, 82)},
+    **{f"truckride.search.pareto.x_knee__mutmut_{i}": "changes the flip of the normal, which never happens: "
+       "with a = (0, v_a) and b = (u_b, 0) after scaling, the normal's product with the ideal point's "
+       "direction is u_b v_a / |b - a| > 0 whenever a != b" for i in (76, 78, 79)},
+    "truckride.search.pareto.x_knee__mutmut_88": ">= instead of > 1e-12: differs only where the largest "
+        "distance is exactly 1e-12",
+    "truckride.search.pareto.x_sweep_front__mutmut_4": "astype(None) makes bound_met float64, and pandas' & "
+        "counts a non-zero float as True, as astype(bool) does: the same rows for the bool (or 0/1) column "
+        "epsilon_sweep writes",
+    # grid
+    **{f"truckride.search.grid.x_grid_designs__mutmut_{i}": "the product of the levels converted without "
+       "dtype: Variable.level_values returns float arrays, so the array is float64 anyway" for i in (30, 32)},
+    **{f"truckride.search.grid.x_grid_designs__mutmut_{i}": "changes the empty-grid error, which cannot be "
+       "raised: every variable has >= 1 level (Variable and level_counts check it), so a full grid has a "
+       "row and a one-at-a-time grid its base row" for i in range(74, 81)},
+    **{f"truckride.search.grid.x__prepare_chunk_dir__mutmut_{i}": "the manifest's JSON indentation: "
+       "whitespace only, read back by json.loads to the same dict" for i in (41, 43, 44)},
+    "truckride.search.grid.x__check_n_jobs__mutmut_27": "n_jobs >= 0 instead of > 0: n_jobs = 0 is refused "
+        "just above, so the two agree for every value that reaches the line",
     # design
     **{f"truckride.problem.design.x\u01c1Variable\u01c1{fn}__mutmut_{i}": "the value converted without dtype: "
        "integers and floats give the same arithmetic, and text fails in it as before"
@@ -271,6 +308,23 @@ NOTES = {
                 "order: the error checks, FrequencyGrid, RideEvaluator's option handling and the start "
                 "of mean_squares); the other 476 are not counted. tests/test_mutation_response.py was "
                 "in place from the start.",
+    "nondominated": "The first run (without tests/test_mutation_nondominated.py) left 4 non-equivalent "
+                    "survivors, all killed on the rerun with it (boolean and integer objectives, None and "
+                    "text in a list of rows, a dominator whose rounded coordinate sum ties in a later "
+                    "block). 9 of the first run's 14.7 min went to one mutant (the block loop without its "
+                    "step: the same mask, but each row starts a block of its own) running until mutmut's "
+                    "time limit; it counts as killed (timeout).",
+    "pareto": "The first run (with tests/test_mutation_pareto.py's first eight tests) left 38 survivors, "
+              "29 of them not equivalent; the rerun after that file gained the tests they pointed to (the "
+              "knee against a cross-product definition where the largest bulge is not the point nearest "
+              "the ideal one, with offset axes, degenerate fronts and dominated rows; the baseline on "
+              "empty and one-point fronts; the best point at an equal other value in any row order and "
+              "with a relative tolerance; NaN-free sweep bounds from None and text) killed them all.",
+    "grid": "The first run of the subset below left 15 survivors, 13 of them equivalent (7 on the "
+            "empty-grid error that no grid can reach); the other 2 were killed on the rerun after "
+            "tests/test_mutation_grid.py gained the tests they pointed to (the design limit is inclusive; "
+            "an unknown core count is one core). Both runs shared the 2 cores with another module's "
+            "mutation run.",
     "model": "First run, with tests/test_mutation_model.py's first five tests (energy shares against a "
              "second eigensolver, the overdamped pair, the statics fields and reference, cab points) and "
              "tests/test_heights.py. The tests added after it for its survivors (travel names and "
@@ -395,11 +449,16 @@ def rerun_survivors(module: str) -> dict:
     if not (work / "mutants").is_dir():
         raise SystemExit(f"{module}: no finished run in {work} to rerun; run the module first")
     previous = _load_results()[module]
-    names = [s["name"] for s in previous["survivors"] if s["name"] not in EQUIVALENT]
+    # Timeouts count as killed (a mutant that makes the tests run past mutmut's limit, such as
+    # an endless or quadratic loop) and would only use up that limit again.
+    names = [s["name"] for s in previous["survivors"] if s["name"] not in EQUIVALENT and s["status"] != "timeout"]
     if not names:
         return previous
     shutil.copytree(ROOT / "tests", work / "tests", dirs_exist_ok=True,
                     ignore=shutil.ignore_patterns("__pycache__", "*.pyc"))
+    # The test files or deselections may have changed since the first run (a new
+    # tests/test_mutation_<module>.py): mutmut reads its test selection from this file.
+    (work / "pyproject.toml").write_text(_config(module))
     t0 = time.perf_counter()
     with open(work / "mutmut-rerun.log", "w") as log:
         _mutmut(work, "run", "--max-children", "1", *names, log=log)
@@ -422,7 +481,7 @@ def merge_rerun(previous: dict, rerun_result: dict, rerun_s: float, names) -> di
                                  [s for s in rerun_result["survivors"] if s["name"] in names],
                                  key=lambda s: s["name"])
     result["first_run_killed"] = (previous.get("first_run_killed")
-                                  or sum(st == "killed" for st in previous["statuses"].values()))
+                                  or sum(st in ("killed", "timeout") for st in previous["statuses"].values()))
     result["rerun_s"] = rerun_s + previous.get("rerun_s", 0.0)
     result["rerun_survivors"] = len(names)
     result["functions"] = previous.get("functions", [])
@@ -573,13 +632,16 @@ def write_report(results: dict[str, dict], out: Path) -> None:
         if module not in results:
             continue
         live_surv = [s for s in results[module]["survivors"] if s["name"] not in EQUIVALENT]
-        lines.append(f"### {module} ({len(live_surv)})")
+        survived = [s for s in live_surv if s["status"] != "timeout"]
+        lines.append(f"### {module} ({len(survived)})")
         lines.append("")
-        if not live_surv:
-            lines += ["None.", ""]
+        if not survived:
+            lines += ["None." if not live_surv else "None. Mutants that ran past mutmut's time limit (counted "
+                      "as killed):", ""]
         for s in live_surv:
             diff = s["diff"].replace("`", "'").replace("\n", " / ")
-            lines.append(f"- `{source_path(module)}:{s['line']}` {s['status']}: `{diff}` ({s['name']})")
+            status = "timeout (counted as killed)" if s["status"] == "timeout" else s["status"]
+            lines.append(f"- `{source_path(module)}:{s['line']}` {status}: `{diff}` ({s['name']})")
         lines.append("")
     lines += ["## Equivalent mutants", ""]
     eq = [(m, s) for m in PHYSICS_FIRST if m in results for s in results[m]["survivors"]

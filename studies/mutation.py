@@ -110,6 +110,16 @@ SUBSETS: dict[str, list[str]] = {
     # the evaluation and result functions, whose tests evaluate grids for seconds per mutant.
     "grid": ["level_counts", "grid_levels", "grid_designs", "default_chunk_size", "_check_n_jobs",
              "_chunk_path", "_write_bytes_atomic", "_prepare_chunk_dir"],
+    # The design space, scenarios, limits and objective with their validation, and the metric
+    # path of a batch of designs (changes, statics, mean squares, the block of metrics). Left
+    # out: the configuration round trip (from_config, to_config, __getstate__), the cached
+    # lookups (base_model, _evaluator, catalogue, reference_state), whose tests build
+    # problems for seconds per mutant, and _limit, which runs when the module is imported
+    # (mutmut ties no test to it).
+    "design": ["Variable.*", "Scenario.*", "DesignLimits.*", "_check_dlc", "Objective.*",
+               "DesignProblem.check_bounds", "DesignProblem.as_array", "DesignProblem.element_map",
+               "DesignProblem._changes", "DesignProblem._static_view", "DesignProblem._mean_squares",
+               "DesignProblem._evaluate_block", "DesignProblem.evaluate_batch"],
     # The NLP's option handling, start points and messages; the formulation itself (RideNLP,
     # _Dynamics, the Woodbury frequency terms, optimise) builds CasADi functions for seconds to
     # minutes per test, and is checked against two independent paths (the NumPy evaluator and
@@ -237,6 +247,34 @@ EQUIVALENT: dict[str, str] = {
        "whitespace only, read back by json.loads to the same dict" for i in (41, 43, 44)},
     "truckride.search.grid.x__check_n_jobs__mutmut_27": "n_jobs >= 0 instead of > 0: n_jobs = 0 is refused "
         "just above, so the two agree for every value that reaches the line",
+    # design
+    **{f"truckride.problem.design.x\u01c1Variable\u01c1{fn}__mutmut_{i}": "the value converted without dtype: "
+       "integers and floats give the same arithmetic, and text fails in it as before"
+       for fn in ("to_unit", "from_unit") for i in (3, 5)},
+    "truckride.problem.design.x\u01c1DesignProblem\u01c1_static_view__mutmut_40": "static_offset does not "
+        "read its table argument (the offset is the reference extension less the extension)",
+    **{f"truckride.problem.design.x\u01c1DesignProblem\u01c1_evaluate_block__mutmut_{i}": "each margin is "
+       "already a float array or number; without dtype np.asarray keeps it as it is" for i in (121, 123)},
+    **{f"truckride.problem.design.x\u01c1DesignProblem\u01c1_evaluate_block__mutmut_{i}": "the binding names "
+       "as a str array instead of objects: pandas stores the column as objects either way" for i in (145, 147)},
+    "truckride.problem.design.x\u01c1DesignProblem\u01c1_evaluate_block__mutmut_150": "evaluate_batch drops the "
+        "block's feasible column and recomputes it from min_margin",
+    "truckride.problem.design.x\u01c1DesignProblem\u01c1_static_view__mutmut_77": "the height points' keys "
+        "taken from the positions dict, which has the same keys",
+    "truckride.problem.design.x\u01c1DesignProblem\u01c1_static_view__mutmut_76": "the height points' keys "
+        "taken from the second design: every design has the same points",
+    **{f"truckride.problem.design.x\u01c1DesignProblem\u01c1as_array__mutmut_{i}": "a design kept in its own "
+       "dtype: integer designs give the same arithmetic (every later step converts to float)" for i in (18, 20)},
+    **{f"truckride.problem.design.x\u01c1DesignProblem\u01c1evaluate_batch__mutmut_{i}": "designs kept in "
+       "their own dtype: integer designs give the same arithmetic" for i in (5, 7)},
+    **{f"truckride.problem.design.x\u01c1DesignProblem\u01c1evaluate_batch__mutmut_{i}": "pandas' copy flag "
+       "changes only whether the table shares the value array's memory" for i in (44, 47, 48)},
+    "truckride.problem.design.x\u01c1DesignProblem\u01c1evaluate_batch__mutmut_1": "a default block of 4097 "
+        "designs instead of 4096: blocks only bound the memory",
+    "truckride.problem.design.x\u01c1DesignProblem\u01c1evaluate_batch__mutmut_21": "blocks started at every "
+        "design instead of every chunk-th: they overlap and rewrite the same values, only slower",
+    **{f"truckride.problem.design.x\u01c1DesignProblem\u01c1check_bounds__mutmut_{i}": "differs only for a "
+       "value exactly at a bound plus or minus its tolerance (1e-9 of the larger bound)" for i in (15, 17)},
     # nlp
     **{f"truckride.search.nlp.driver.x__start_designs__mutmut_{i}": "given starts converted without dtype: "
        "DesignProblem.as_array converts them to float next, and fails alike on text" for i in (20, 22)},
@@ -246,6 +284,15 @@ EQUIVALENT: dict[str, str] = {
 
 #: What the figures of the last full report leave out, by module (printed under the table).
 NOTES = {
+    "design": "First run on the subset below, then two reruns of the survivors as tests were added "
+              "(the metric block against single-scenario problems, rebuilt vehicles and the other statics "
+              "path). The survivor `xs = per[1][1]` of `_static_view` pointed to a real bug: a batch of "
+              "rebuilt designs took every design's pitch between the first design's point positions (a "
+              "cab mount position as a variable gave -0.47 instead of -0.59 degrees). It is fixed, so that "
+              "mutant no longer exists in the code (its line shows as None), and "
+              "tests/test_mutation_design.py::test_rebuild_path_batch_equals_designs_one_by_one fails on "
+              "the old line. The _limit mutants have no tests because _limit runs at import; it is out of "
+              "the subset from now on.",
     "iso2631": "From the run at commit 7895e1d (its per-mutant statuses were not kept, only the counts "
                "and the survivors): the first run's survivors were run again after tests/test_iso2631.py "
                "gained the tests they pointed to (error fields and values, linear segments, band limits, "

@@ -247,20 +247,18 @@ class _EvaluatorTerms:
         self.columns = np.array([len(labels) + acc_labels.index(k) if k[0] == ACCELERATION else labels.index(k)
                                  for k in dyn.keys])
         r = len(self.ev.design_index)
-        self.n_x = len(kcol)
-        self.kcol, self.ccol = np.array(kcol), np.array(ccol)
+        self.problem, self.load_case, self.n_x = problem, load_case, len(kcol)
         # Column of d(dk, dc) that each variable moves.
         self.dcol = np.array([k if k >= 0 else r + c for k, c in zip(kcol, ccol)])
         self.n_m = len(scen) * len(dyn.keys)
         self._last = threading.local()
 
     def _design(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        ev = self.ev
-        k, c = ev.k0.copy(), ev.c0.copy()
-        is_k = self.kcol >= 0
-        k[self.kcol[is_k]] = x[is_k]
-        c[self.ccol[~is_k]] = x[~is_k]
-        return ev.absolute_to_delta(k, c)
+        """The design elements' changes from the base (dk, dc), each (r,), as the NumPy
+        evaluator forms them."""
+        ev, k, c = self.problem._changes(self.load_case, x[None])
+        dk, dc = ev.absolute_to_delta(k[0], c[0])
+        return dk, dc
 
     def _select(self, ms, msw):
         """(n_pair, ...) arrays -> the NLP's scenario-major vector (or rows)."""

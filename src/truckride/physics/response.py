@@ -559,8 +559,8 @@ class RideEvaluator:
         if key not in self._q_memo:
             if len(self._q_memo) > 64:
                 self._q_memo.clear()
-            q = np.stack([self.frequencies.weights * np.asarray(road.temporal_psd(self.frequencies.f, v))
-                          for road, v in zip(roads, speeds)])         # (n_pair, nf)
+            pair = np.arange(len(speeds))
+            q = np.ascontiguousarray(self.road_weights(roads, speeds)[pair, :, pair])   # (n_pair, nf)
             self._q_memo[key] = (q, q * self._w2[weighting][None, :])
         q, qw = self._q_memo[key]
         compiled = self._gradient_kernel(kernel)

@@ -317,6 +317,12 @@ def test_compiled_kernel_any_number_of_elements(model, elements):
     for a, b in zip(ev.mean_squares([25.0], road, dk, dc, kernel="compiled"),
                     ev.mean_squares([25.0], road, dk, dc, kernel="numpy")):
         np.testing.assert_allclose(a, b, rtol=1e-12, atol=0)
+    # The gradient kernel takes r at run time: the same derivatives as the NumPy path for
+    # every r (a derivative's own scale: some elements barely move some outputs).
+    roads, speeds = road * 2, [25.0, 15.0]
+    for a, b in zip(ev.mean_squares_gradient(speeds, roads, dk[0], dc[0], kernel="compiled"),
+                    ev.mean_squares_gradient(speeds, roads, dk[0], dc[0], kernel="numpy")):
+        np.testing.assert_allclose(a, b, rtol=1e-10, atol=1e-12 * np.abs(b).max())
 
 
 @needs_numba
@@ -338,6 +344,11 @@ def test_compiled_kernel_pivots(model):
     for a, b in zip(ev.mean_squares([SPEED], road, dk, dc, kernel="compiled"),
                     ev.mean_squares([SPEED], road, dk, dc, kernel="numpy")):
         np.testing.assert_allclose(a, b, rtol=1e-10, atol=0)
+    # The gradient kernel factorises the same matrix and applies the exchanges to W = E A^-1
+    # too (in reverse order), so a wrong exchange there shows in the derivatives.
+    for a, b in zip(ev.mean_squares_gradient([SPEED], road, dk[0], dc[0], kernel="compiled"),
+                    ev.mean_squares_gradient([SPEED], road, dk[0], dc[0], kernel="numpy")):
+        np.testing.assert_allclose(a, b, rtol=1e-10, atol=1e-10 * np.abs(b).max())
 
 
 @pytest.mark.parametrize("path", ["compiled", "numpy"])

@@ -261,12 +261,16 @@ def _build(R: int):
 def gradient():
     """The compiled kernel of ``RideEvaluator.mean_squares_gradient``, or None without numba.
 
-    One design, frequency by frequency in complex arithmetic: L = I + Delta G is inverted by
-    Gauss-Jordan elimination with partial pivoting (Golub and Van Loan, Matrix Computations,
-    4th ed., sec. 3.4), then y = L^-1 Delta P0, H = Y0 - E y, D X = P0 - G y and W = E L^-1
-    give every output's |H|^2 and its derivatives by each element's dk and dc (the formulas
-    are in ``RideEvaluator.mean_squares_gradient``). Per frequency that is about
-    r^3 + n_out r^2 complex multiply-adds for L^-1 and W, and n_out r per speed-road pair.
+    One design, in the layout of the mean-squares kernel: the frequency is the innermost,
+    contiguous index, real and imaginary parts apart, so every loop runs on SIMD vectors of
+    frequencies. I + Delta G is factorised P A = L U as there (Golub and Van Loan, Matrix
+    Computations, 4th ed., alg. 3.4.1, row exchanges lane by lane with selects); then per
+    speed y = A^-1 Delta P0 and D X = P0 - G y, and per output the row W_o = E_o A^-1 =
+    (E_o U^-1 L^-1) P by a forward and a backward substitution on row vectors, so W is never
+    stored. Each output's |H|^2 and its derivatives by each element's dk and dc follow (the
+    formulas are in ``RideEvaluator.mean_squares_gradient``). Per frequency that is about
+    8/3 r^3 + 8 n_out r^2 real flops for the factors and W, and 8 ns (2 r^2 + n_out r) for
+    the solves and H, and 12 n_out r per speed-road pair.
     """
     if "gradient" not in _KERNELS and available():
         _KERNELS["gradient"] = _build_gradient()
@@ -274,109 +278,214 @@ def gradient():
 
 
 def _build_gradient():
-    """Compile the gradient kernel (see :func:`gradient`)."""
+    """Compile the gradient kernel (see :func:`gradient`); one loop nest, as in :func:`_build`."""
     import numba
 
     # The same fastmath flags as the mean-squares kernel: rounding changes only.
     @numba.njit(cache=True, fastmath={"reassoc", "contract", "arcp"}, boundscheck=False, nogil=True)
-    def mean_squares_gradient(w, G, E, Y0, P0, q, qw, pair_speed, acc, dk, dc, ms, msw, dms, dmsw):
-        """Accumulate ms, msw (n_pair, n_out / n_acc) and their derivatives (..., 2 r)."""
-        nf, r = G.shape[0], G.shape[1]
-        no, nu, n_pair = E.shape[1], Y0.shape[2], q.shape[0]
-        A = np.empty((r, r), np.complex128)
-        Li = np.empty((r, r), np.complex128)
-        W = np.empty((no, r), np.complex128)
-        y = np.empty((r, nu), np.complex128)
-        H = np.empty((no, nu), np.complex128)
-        DX = np.empty((r, nu), np.complex128)
-        V = np.empty((no, r, nu), np.complex128)
-        delta = np.empty(r, np.complex128)
+    def mean_squares_gradient(w, Gr, Gi, Er, Ei, Y0r, Y0i, P0r, P0i, q, qw, pair_speed, acc, dk, dc,
+                              ms, msw, dms, dmsw):
+        """Accumulate ms, msw (n_pair, n_out / n_acc) and their derivatives (..., 2 r); returns
+        the first frequency index where I + Delta G is singular, or -1."""
+        r = dk.shape[0]
+        ns, no, nf = Y0r.shape
+        n_pair = q.shape[0]
+        Ar = np.empty((r, r, nf))
+        Ai = np.empty((r, r, nf))
+        dr = np.empty((r, nf))
+        di = np.empty((r, nf))
+        yr = np.empty((ns, r, nf))
+        yi = np.empty((ns, r, nf))
+        xr = np.empty((ns, r, nf))             # D X = P0 - G y
+        xi = np.empty((ns, r, nf))
+        tr = np.empty((r, nf))                 # one row of W = E A^-1
+        ti = np.empty((r, nf))
+        hr = np.empty(nf)
+        hi = np.empty(nf)
+        pw = np.empty(nf)
+        gk = np.empty(nf)
+        gc = np.empty(nf)
+        big = np.empty(nf)
+        ok = np.empty(nf)
+        piv = np.empty((r, nf), np.int64)
+        swaps = np.empty(r, np.bool_)
         ms[:] = 0.0
         msw[:] = 0.0
         dms[:] = 0.0
         dmsw[:] = 0.0
+        # Delta = dk + s dc with s = j w, and A = I + Delta G.
+        for i in range(r):
+            for f in range(nf):
+                dr[i, f] = dk[i]
+                di[i, f] = w[f] * dc[i]
+        for i in range(r):
+            for j in range(r):
+                for f in range(nf):
+                    Ar[i, j, f] = dr[i, f] * Gr[i, j, f] - di[i, f] * Gi[i, j, f]
+                    Ai[i, j, f] = dr[i, f] * Gi[i, j, f] + di[i, f] * Gr[i, j, f]
+            for f in range(nf):
+                Ar[i, i, f] += 1.0
         for f in range(nf):
-            s = 1j * w[f]
-            for i in range(r):
-                delta[i] = dk[i] + s * dc[i]
-            for i in range(r):
+            ok[f] = 1.0
+        # P A = L U in place, the pivots' reciprocals on the diagonal (as the mean-squares kernel).
+        for k in range(r):
+            for f in range(nf):
+                big[f] = Ar[k, k, f] * Ar[k, k, f] + Ai[k, k, f] * Ai[k, k, f]
+                piv[k, f] = k
+            for i in range(k + 1, r):
+                for f in range(nf):
+                    m2 = Ar[i, k, f] * Ar[i, k, f] + Ai[i, k, f] * Ai[i, k, f]
+                    if m2 > big[f]:
+                        big[f] = m2
+                        piv[k, f] = i
+            swaps[k] = False
+            for f in range(nf):
+                if piv[k, f] != k:
+                    swaps[k] = True
+            for i in range(k + 1, r if swaps[k] else 0):
                 for j in range(r):
-                    A[i, j] = delta[i] * G[f, i, j]
-                    Li[i, j] = 0.0
-                A[i, i] += 1.0
-                Li[i, i] = 1.0
-            # Gauss-Jordan with partial pivoting: A -> I, Li -> A^-1.
+                    for f in range(nf):
+                        sw = piv[k, f] == i
+                        ar, ai, br, bi = Ar[k, j, f], Ai[k, j, f], Ar[i, j, f], Ai[i, j, f]
+                        Ar[k, j, f] = br if sw else ar
+                        Ai[k, j, f] = bi if sw else ai
+                        Ar[i, j, f] = ar if sw else br
+                        Ai[i, j, f] = ai if sw else bi
+            for f in range(nf):
+                pr, pi = Ar[k, k, f], Ai[k, k, f]
+                n2 = pr * pr + pi * pi
+                if n2 == 0.0:
+                    ok[f] = 0.0
+                    n2, pr, pi = 1.0, 1.0, 0.0
+                Ar[k, k, f] = pr / n2
+                Ai[k, k, f] = -pi / n2
+            for i in range(k + 1, r):
+                for f in range(nf):
+                    lr = Ar[i, k, f] * Ar[k, k, f] - Ai[i, k, f] * Ai[k, k, f]
+                    li = Ar[i, k, f] * Ai[k, k, f] + Ai[i, k, f] * Ar[k, k, f]
+                    Ar[i, k, f] = lr
+                    Ai[i, k, f] = li
+                for j in range(k + 1, r):
+                    for f in range(nf):
+                        lr, li = Ar[i, k, f], Ai[i, k, f]
+                        Ar[i, j, f] -= lr * Ar[k, j, f] - li * Ai[k, j, f]
+                        Ai[i, j, f] -= lr * Ai[k, j, f] + li * Ar[k, j, f]
+        for f in range(nf):
+            if ok[f] == 0.0:
+                return f
+        # Per speed: y = A^-1 Delta P0 (exchanges, L, then U), and D X = P0 - G y.
+        for u in range(ns):
+            for i in range(r):
+                for f in range(nf):
+                    yr[u, i, f] = dr[i, f] * P0r[u, i, f] - di[i, f] * P0i[u, i, f]
+                    yi[u, i, f] = dr[i, f] * P0i[u, i, f] + di[i, f] * P0r[u, i, f]
             for k in range(r):
-                # Pivot of largest |z|^2 (no square root; see the mean-squares kernel).
-                z = A[k, k]
-                p, big = k, z.real * z.real + z.imag * z.imag
-                for i in range(k + 1, r):
-                    z = A[i, k]
-                    m2 = z.real * z.real + z.imag * z.imag
-                    if m2 > big:
-                        p, big = i, m2
-                if big == 0.0:
-                    return f
-                if p != k:
-                    for j in range(r):
-                        A[k, j], A[p, j] = A[p, j], A[k, j]
-                        Li[k, j], Li[p, j] = Li[p, j], Li[k, j]
-                inv = 1.0 / A[k, k]
+                for i in range(k + 1, r if swaps[k] else 0):
+                    for f in range(nf):
+                        sw = piv[k, f] == i
+                        ar, ai, br, bi = yr[u, k, f], yi[u, k, f], yr[u, i, f], yi[u, i, f]
+                        yr[u, k, f] = br if sw else ar
+                        yi[u, k, f] = bi if sw else ai
+                        yr[u, i, f] = ar if sw else br
+                        yi[u, i, f] = ai if sw else bi
+            for i in range(1, r):
+                for j in range(i):
+                    for f in range(nf):
+                        yr[u, i, f] -= Ar[i, j, f] * yr[u, j, f] - Ai[i, j, f] * yi[u, j, f]
+                        yi[u, i, f] -= Ar[i, j, f] * yi[u, j, f] + Ai[i, j, f] * yr[u, j, f]
+            for i in range(r - 1, -1, -1):
+                for j in range(i + 1, r):
+                    for f in range(nf):
+                        yr[u, i, f] -= Ar[i, j, f] * yr[u, j, f] - Ai[i, j, f] * yi[u, j, f]
+                        yi[u, i, f] -= Ar[i, j, f] * yi[u, j, f] + Ai[i, j, f] * yr[u, j, f]
+                for f in range(nf):
+                    ar = yr[u, i, f] * Ar[i, i, f] - yi[u, i, f] * Ai[i, i, f]
+                    ai = yr[u, i, f] * Ai[i, i, f] + yi[u, i, f] * Ar[i, i, f]
+                    yr[u, i, f] = ar
+                    yi[u, i, f] = ai
+            for i in range(r):
+                for f in range(nf):
+                    xr[u, i, f] = P0r[u, i, f]
+                    xi[u, i, f] = P0i[u, i, f]
                 for j in range(r):
-                    A[k, j] *= inv
-                    Li[k, j] *= inv
-                for i in range(r):
-                    if i != k:
-                        m = A[i, k]
-                        if m != 0.0:
-                            for j in range(r):
-                                A[i, j] -= m * A[k, j]
-                                Li[i, j] -= m * Li[k, j]
-            for o in range(no):
+                    for f in range(nf):
+                        xr[u, i, f] -= Gr[i, j, f] * yr[u, j, f] - Gi[i, j, f] * yi[u, j, f]
+                        xi[u, i, f] -= Gr[i, j, f] * yi[u, j, f] + Gi[i, j, f] * yr[u, j, f]
+        for o in range(no):
+            # W_o = E_o A^-1 = (E_o U^-1 L^-1) P: t U = E_o (forward), then v L = t (backward,
+            # L unit lower), then v P, the exchanges applied last to first.
+            for j in range(r):
+                for f in range(nf):
+                    tr[j, f] = Er[o, j, f]
+                    ti[j, f] = Ei[o, j, f]
+                for i in range(j):
+                    for f in range(nf):
+                        tr[j, f] -= tr[i, f] * Ar[i, j, f] - ti[i, f] * Ai[i, j, f]
+                        ti[j, f] -= tr[i, f] * Ai[i, j, f] + ti[i, f] * Ar[i, j, f]
+                for f in range(nf):
+                    ar = tr[j, f] * Ar[j, j, f] - ti[j, f] * Ai[j, j, f]
+                    ai = tr[j, f] * Ai[j, j, f] + ti[j, f] * Ar[j, j, f]
+                    tr[j, f] = ar
+                    ti[j, f] = ai
+            for j in range(r - 2, -1, -1):
+                for i in range(j + 1, r):
+                    for f in range(nf):
+                        tr[j, f] -= tr[i, f] * Ar[i, j, f] - ti[i, f] * Ai[i, j, f]
+                        ti[j, f] -= tr[i, f] * Ai[i, j, f] + ti[i, f] * Ar[i, j, f]
+            for k in range(r - 1, -1, -1):
+                for i in range(k + 1, r if swaps[k] else 0):
+                    for f in range(nf):
+                        sw = piv[k, f] == i
+                        ar, ai, br, bi = tr[k, f], ti[k, f], tr[i, f], ti[i, f]
+                        tr[k, f] = br if sw else ar
+                        ti[k, f] = bi if sw else ai
+                        tr[i, f] = ar if sw else br
+                        ti[i, f] = ai if sw else bi
+            a = acc[o]
+            for u in range(ns):
+                # H = Y0 - E y for this output and speed.
+                for f in range(nf):
+                    hr[f] = Y0r[u, o, f]
+                    hi[f] = Y0i[u, o, f]
                 for e in range(r):
-                    t = 0j
-                    for j in range(r):
-                        t += E[f, o, j] * Li[j, e]
-                    W[o, e] = t
-            for u in range(nu):
-                for i in range(r):
-                    t = 0j
-                    for j in range(r):
-                        t += Li[i, j] * (delta[j] * P0[f, j, u])
-                    y[i, u] = t
-                for i in range(r):
-                    t = P0[f, i, u]
-                    for j in range(r):
-                        t -= G[f, i, j] * y[j, u]
-                    DX[i, u] = t
-                for o in range(no):
-                    t = Y0[f, o, u]
-                    for j in range(r):
-                        t -= E[f, o, j] * y[j, u]
-                    H[o, u] = t
-                    # dH_o/dDelta_e = -W[o, e] (D X)_e, shared by the pairs at this speed.
-                    for e in range(r):
-                        V[o, e, u] = W[o, e] * DX[e, u]
-            for p in range(n_pair):
-                u = pair_speed[p]
-                qf, qwf = q[p, f], qw[p, f]
-                for o in range(no):
-                    h = H[o, u]
-                    hc = h.conjugate()
-                    pw = h.real * h.real + h.imag * h.imag
-                    a = acc[o]
-                    ms[p, o] += qf * pw
-                    if a >= 0:
-                        msw[p, a] += qwf * pw
-                    for e in range(r):
-                        g = -hc * V[o, e, u]
-                        # d|H|^2/d dk = 2 Re g; d/d dc = 2 Re(j w g) = -2 w Im g.
-                        gk, gc = 2.0 * g.real, -2.0 * w[f] * g.imag
-                        dms[p, o, e] += qf * gk
-                        dms[p, o, r + e] += qf * gc
+                    for f in range(nf):
+                        hr[f] -= Er[o, e, f] * yr[u, e, f] - Ei[o, e, f] * yi[u, e, f]
+                        hi[f] -= Er[o, e, f] * yi[u, e, f] + Ei[o, e, f] * yr[u, e, f]
+                for f in range(nf):
+                    pw[f] = hr[f] * hr[f] + hi[f] * hi[f]
+                for p in range(n_pair):
+                    if pair_speed[p] == u:
+                        t = 0.0
+                        for f in range(nf):
+                            t += q[p, f] * pw[f]
+                        ms[p, o] = t
                         if a >= 0:
-                            dmsw[p, a, e] += qwf * gk
-                            dmsw[p, a, r + e] += qwf * gc
+                            t = 0.0
+                            for f in range(nf):
+                                t += qw[p, f] * pw[f]
+                            msw[p, a] = t
+                for e in range(r):
+                    # g = -conj(H) W_oe (D X)_e: d|H|^2/d dk = 2 Re g, d/d dc = 2 Re(j w g) = -2 w Im g.
+                    for f in range(nf):
+                        vr = tr[e, f] * xr[u, e, f] - ti[e, f] * xi[u, e, f]
+                        vi = tr[e, f] * xi[u, e, f] + ti[e, f] * xr[u, e, f]
+                        gk[f] = -2.0 * (hr[f] * vr + hi[f] * vi)
+                        gc[f] = 2.0 * w[f] * (hr[f] * vi - hi[f] * vr)
+                    for p in range(n_pair):
+                        if pair_speed[p] == u:
+                            t, t2 = 0.0, 0.0
+                            for f in range(nf):
+                                t += q[p, f] * gk[f]
+                                t2 += q[p, f] * gc[f]
+                            dms[p, o, e] = t
+                            dms[p, o, r + e] = t2
+                            if a >= 0:
+                                t, t2 = 0.0, 0.0
+                                for f in range(nf):
+                                    t += qw[p, f] * gk[f]
+                                    t2 += qw[p, f] * gc[f]
+                                dmsw[p, a, e] = t
+                                dmsw[p, a, r + e] = t2
         return -1
 
     return mean_squares_gradient

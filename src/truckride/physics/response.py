@@ -569,8 +569,9 @@ class RideEvaluator:
         r, n_pair = len(self.design_index), len(speeds)
         ms, msw = np.empty((n_pair, self.n_outputs)), np.empty((n_pair, self._n_acc))
         dms, dmsw = np.empty((n_pair, self.n_outputs, 2 * r)), np.empty((n_pair, self._n_acc, 2 * r))
-        i = compiled(self._w, self._G, self._E, Y0, P0, q, qw, pair_speed.astype(np.int64), self._acc_col,
-                     dk[0], dc[0], ms, msw, dms, dmsw)
+        _, _, (Y0r, Y0i), (P0r, P0i) = self._memo[unique.tobytes()]     # the kernel's layout
+        i = compiled(self._w, *self._Gri, *self._Eri, Y0r, Y0i, P0r, P0i, q, qw, pair_speed.astype(np.int64),
+                     self._acc_col, dk[0], dc[0], ms, msw, dms, dmsw)
         if i >= 0:
             raise ParameterError("dk, dc", f"dk={dk[0].tolist()}, dc={dc[0].tolist()}",
                                  f"make the dynamic stiffness singular at {self.frequencies.f[i]:.4g} Hz")

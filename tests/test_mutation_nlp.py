@@ -42,14 +42,15 @@ def test_resolve_options_defaults_and_errors():
 
 def test_solver_options_values():
     """Guards the IPOPT settings: iteration limit and tolerance as given, the constraint
-    tolerance min(1e-8, 10 tol), limited-memory Hessian with 20 pairs, quiet, no exception on
+    tolerance min(1e-8, 10 tol), limited-memory Hessian with 6 pairs in the extended augmented system, quiet, no exception on
     failure, overrides applied last."""
     o = solver_options(50, 1e-6)
     assert o["ipopt.max_iter"] == 50 and type(o["ipopt.max_iter"]) is int and o["ipopt.tol"] == 1e-6
     assert o["ipopt.constr_viol_tol"] == 1e-8
     assert solver_options(tol=1e-10)["ipopt.constr_viol_tol"] == pytest.approx(1e-9, rel=1e-12)
     assert o["ipopt.acceptable_constr_viol_tol"] == 1e-7
-    assert o["ipopt.hessian_approximation"] == "limited-memory" and o["ipopt.limited_memory_max_history"] == 20
+    assert o["ipopt.hessian_approximation"] == "limited-memory" and o["ipopt.limited_memory_max_history"] == 6
+    assert o["ipopt.limited_memory_aug_solver"] == "extended"
     assert o["ipopt.print_level"] == 0 and o["ipopt.sb"] == "yes" and o["print_time"] is False
     assert o["error_on_fail"] is False
     assert solver_options(ipopt_options={"ipopt.max_iter": 7, "x": 1})["ipopt.max_iter"] == 7

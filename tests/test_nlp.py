@@ -237,6 +237,24 @@ def test_two_variable_optimum_matches_fine_grid(seat_problem):
     assert res.best.metrics["min_margin"] >= -FEASIBILITY_TOL
 
 
+def test_augmented_system_solvers_reach_one_optimum(problem, nlp):
+    """The default puts the BFGS pairs into IPOPT's augmented system ("extended"); the
+    Sherman-Morrison update is the other, independent way to solve the same Newton steps. From
+    the baseline, both must reach the same optimum: the same iterates in exact arithmetic, so
+    the objective to 1e-9 and the design to 1e-6 of the unit cube (the KKT tolerance, 1e-8,
+    and the rounding of two different factorisations)."""
+    aug_solver = "sherman-morrison"
+    u0 = nlp.to_unit(problem.baseline())
+    out = {}
+    for name, options in (("extended", None), (aug_solver, {"ipopt.limited_memory_aug_solver": aug_solver})):
+        solver = nlp.solver(ipopt_options=options)
+        res = solver(x0=u0, lbx=0, ubx=1, lbg=0, ubg=np.inf)
+        assert solver.stats()["success"], (name, solver.stats()["return_status"])
+        out[name] = (float(res["f"]), np.asarray(res["x"]).ravel())
+    assert out["extended"][0] == pytest.approx(out[aug_solver][0], rel=1e-9)
+    np.testing.assert_allclose(out["extended"][1], out[aug_solver][1], rtol=0, atol=1e-6)
+
+
 def test_six_variable_subset_beats_coarse_grid():
     problem = DesignProblem(default_variables(names=SUBSET6))
     _, ev = _grid(problem, [[0.0, 0.5, 1.0]] * len(SUBSET6))        # 729 designs

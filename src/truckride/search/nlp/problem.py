@@ -358,9 +358,16 @@ def solver_options(max_iter: int = 200, tol: float = 1e-8, ipopt_options: dict |
         "ipopt.constr_viol_tol": min(1e-8, 10 * float(tol)),
         "ipopt.acceptable_constr_viol_tol": 1e-7,
         "ipopt.hessian_approximation": "limited-memory",
-        # A BFGS memory of 20 instead of 6 about halves the iterations on the default
-        # 12-variable problem (25-35 instead of 35-55 from the same starts).
-        "ipopt.limited_memory_max_history": 20,
+        # IPOPT's own BFGS memory of 6 pairs. Measured against 20 on the default problem's 8
+        # starts (the baseline and 7 Latin-hypercube points): 190 against 197 iterations, and
+        # about 23 % less CPU time, since each iteration's back-solves grow with the memory;
+        # the payload, robust and EU 4x2 studies' problems take as few or fewer iterations.
+        "ipopt.limited_memory_max_history": 6,
+        # The BFGS pairs enter the augmented system as extra rows ("extended": one MUMPS
+        # factorisation and solve per step) rather than by Sherman-Morrison (one back-solve
+        # per pair and step, each paying MUMPS's call overhead). Measured on the same 8
+        # starts: the same iterates to rounding and about 30 % less CPU time.
+        "ipopt.limited_memory_aug_solver": "extended",
         "ipopt.print_level": 0,
         "ipopt.sb": "yes",
         "print_time": False,

@@ -20,7 +20,6 @@ from numbers import Real
 
 import numpy as np
 import pandas as pd
-from scipy import signal
 
 from truckride.errors import ParameterError, unknown_name_error
 
@@ -250,6 +249,10 @@ def weighting_sos(kind: str, fs: float) -> np.ndarray:
     fs = _real_float("fs", fs)
     if fs < 2.0 * p.f2:
         raise ParameterError("fs", fs, f">= 2 * f2 = {2.0 * p.f2:g} Hz for weighting {name}")
+    # Imported here: scipy.signal takes about 2 s to import, which every process that only
+    # evaluates the frequency-domain weighting (a grid or NLP worker, the CLI) would pay.
+    from scipy import signal
+
     z, pl, k = weighting_zpk(name)
     zd, pd_, kd = signal.bilinear_zpk(z, pl, k, fs)
     return signal.zpk2sos(zd, pd_, kd)
@@ -263,6 +266,8 @@ def apply_weighting(a, fs: float, kind: str = "Wk") -> np.ndarray:
     0.4 Hz band-limiting high pass settles with a time constant of about
     1/(sqrt2/2 * 2 pi 0.4 Hz) = 0.56 s: discard the first few seconds.
     """
+    from scipy import signal
+
     a = _signal("a", a)
     return signal.sosfilt(weighting_sos(kind, fs), a)
 

@@ -19,7 +19,9 @@ The multi-start NLP is timed with each way of running its starts in parallel, co
 and worker processes gone, so start-up counts) and warm: sequential in this process, threads
 of this process (CasADi releases the GIL while IPOPT runs; measured here by a pure-Python
 thread that keeps running during an nlpsol call) and loky worker processes (persistent: a
-second call reuses them and their built solvers).
+second call reuses them and their built solvers). BLAS is pinned to one thread, as in the
+benchmarks: every method then runs one thread per start or worker, and none pays for BLAS
+threads spinning on the tiny matrices of one design.
 
 Writes ``comparison.md``, ``comparison.csv``, ``parameters.csv``, ``aw.csv``, ``margins.csv``,
 ``designs.csv`` (the best design of every method, variable by variable, so each can be
@@ -28,22 +30,26 @@ re-checked), ``multistart.csv``, ``provenance.json`` and the NLP result (``nlp/`
 """
 from __future__ import annotations
 
-import argparse
-import itertools
 import os
-import sys
-import time
-from pathlib import Path
 
-import numpy as np
-import pandas as pd
+for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")
 
-from truckride.physics import iso2631
-from truckride.problem.design import DesignProblem, default_variables
-from truckride.problem.margins import BINDING_TOL, is_binding, is_feasible
-from truckride.search.nlp import optimise
-from truckride.provenance import write_provenance
-from truckride.report import markdown_table
+import argparse  # noqa: E402
+import itertools  # noqa: E402
+import sys  # noqa: E402
+import time  # noqa: E402
+from pathlib import Path  # noqa: E402
+
+import numpy as np  # noqa: E402
+import pandas as pd  # noqa: E402
+
+from truckride.physics import iso2631  # noqa: E402
+from truckride.problem.design import DesignProblem, default_variables  # noqa: E402
+from truckride.problem.margins import BINDING_TOL, is_binding, is_feasible  # noqa: E402
+from truckride.search.nlp import optimise  # noqa: E402
+from truckride.provenance import write_provenance  # noqa: E402
+from truckride.report import markdown_table  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 QUICK_VARIABLES = ("seat.stiffness", "seat.damping", "fifth_wheel.damping")

@@ -113,7 +113,6 @@ def test_evaluator_callback_keeps_one_result_per_thread(problem, nlp):
 
     U = _unit_points(problem, 2, seed=11)
     fn, grad = nlp.function_unit, nlp.gradient_function()
-    # The values path and the gradient kernel round differently (1 ulp), so each has its own.
     want = [[float(fn(u)[0]), float(grad(u)[0])] for u in U]
     got = [[], []]
 

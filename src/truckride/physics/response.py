@@ -553,16 +553,18 @@ class RideEvaluator:
             raise unknown_name_error("weighting", weighting, tuple(self._w2))
         dk, dc = self._check_design(np.reshape(np.asarray(dk, dtype=float), (1, -1)),
                                     np.reshape(np.asarray(dc, dtype=float), (1, -1)))
-        unique, pair_speed = np.unique(speeds, return_inverse=True)
-        Y0, P0 = self._base_response(unique)                          # (nf, no, nu), (nf, r, nu)
+        # The pairs' speeds and road weights are cached: an NLP asks for the same pairs at
+        # every iteration.
         key = (speeds.tobytes(), tuple(roads), weighting, "pairs")
         if key not in self._q_memo:
             if len(self._q_memo) > 64:
                 self._q_memo.clear()
+            unique, pair_speed = np.unique(speeds, return_inverse=True)
             pair = np.arange(len(speeds))
             q = np.ascontiguousarray(self.road_weights(roads, speeds)[pair, :, pair])   # (n_pair, nf)
-            self._q_memo[key] = (q, q * self._w2[weighting][None, :])
-        q, qw = self._q_memo[key]
+            self._q_memo[key] = (q, q * self._w2[weighting][None, :], unique, pair_speed.astype(np.int64))
+        q, qw, unique, pair_speed = self._q_memo[key]
+        Y0, P0 = self._base_response(unique)                          # (nf, no, nu), (nf, r, nu)
         compiled = self._gradient_kernel(kernel)
         if compiled is None:
             return self._gradient_numpy(Y0, P0, q, qw, pair_speed, dk[0], dc[0])
@@ -570,7 +572,7 @@ class RideEvaluator:
         ms, msw = np.empty((n_pair, self.n_outputs)), np.empty((n_pair, self._n_acc))
         dms, dmsw = np.empty((n_pair, self.n_outputs, 2 * r)), np.empty((n_pair, self._n_acc, 2 * r))
         _, _, (Y0r, Y0i), (P0r, P0i) = self._memo[unique.tobytes()]     # the kernel's layout
-        i = compiled(self._w, *self._Gri, *self._Eri, Y0r, Y0i, P0r, P0i, q, qw, pair_speed.astype(np.int64),
+        i = compiled(self._w, *self._Gri, *self._Eri, Y0r, Y0i, P0r, P0i, q, qw, pair_speed,
                      self._acc_col, dk[0], dc[0], ms, msw, dms, dmsw)
         if i >= 0:
             raise ParameterError("dk, dc", f"dk={dk[0].tolist()}, dc={dc[0].tolist()}",

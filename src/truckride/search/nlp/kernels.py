@@ -223,11 +223,15 @@ def _woodbury_frequency(dyn: _Dynamics, x, linear_solver, derivative: bool):
 class _EvaluatorTerms:
     """One load case's mean squares m(x) and dm/dx from the NumPy evaluator, for a Callback.
 
-    ``RideEvaluator.mean_squares`` gives the values and ``mean_squares_gradient`` the values
-    with their closed-form derivatives (:mod:`truckride.physics.response`): the same Woodbury
-    update as ``"woodbury"``, done numerically, compiled when numba is installed. IPOPT asks
-    for f and g (and then grad f and the Jacobian of g) at the same x, so the last result is
-    kept, per thread: threads that each run an nlpsol share this object.
+    ``RideEvaluator.mean_squares_gradient`` gives the values with their closed-form
+    derivatives (:mod:`truckride.physics.response`): the same Woodbury update as
+    ``"woodbury"``, done numerically, compiled when numba is installed. IPOPT asks for f and g
+    at a trial point and, once it accepts the point (nearly always the first trial: from the
+    default problem's baseline, 25 evaluations of f for 24 iterations), for grad f and the
+    Jacobian of g there. So every request computes both, in one kernel call, and the last
+    result is kept, per thread (threads that each run an nlpsol share this object): the
+    derivative requests at that x cost nothing, and the values are one function of x
+    whichever request came first.
     """
 
     def __init__(self, dyn: _Dynamics, load_case: str):
@@ -238,9 +242,6 @@ class _EvaluatorTerms:
         self.weighting = problem.objective.weighting
         self.speeds = np.array([sc.speed_kmh / 3.6 for sc in scen])
         self.roads = [sc.road for sc in scen]
-        self.unique_speeds, self.speed_index = np.unique(self.speeds, return_inverse=True)
-        self.unique_roads = list(dict.fromkeys(self.roads))
-        self.road_index = np.array([self.unique_roads.index(road) for road in self.roads])
         labels = [(o.quantity, o.location) for o in self.ev.specs]
         acc_labels = [(ACCELERATION, loc) for loc in self.ev.acceleration_labels]
         # Each needed output's column in [ms, msw] side by side, in the NLP's order (dyn.keys).
@@ -266,29 +267,18 @@ class _EvaluatorTerms:
         return both.reshape((self.n_m,) + ms.shape[2:])
 
     def values(self, x: np.ndarray) -> np.ndarray:
-        """m(x), from the values kernel (cached for the last x of this thread)."""
-        last = self._last
-        if getattr(last, "x", None) is not None and np.array_equal(last.x, x):
-            return last.m
-        dk, dc = self._design(x)
-        # One call for every speed x road (one factorisation per frequency), then each
-        # scenario's own pair.
-        a, b = self.ev.mean_squares(self.unique_speeds, self.unique_roads, dk[None], dc[None],
-                                    weighting=self.weighting)
-        ms, msw = a[0, self.speed_index, self.road_index], b[0, self.speed_index, self.road_index]
-        last.x, last.m = x.copy(), self._select(ms, msw)
-        return last.m
+        """m(x) (see ``values_and_jacobian``)."""
+        return self.values_and_jacobian(x)[0]
 
     def values_and_jacobian(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """m(x) and dm/dx from the gradient kernel (cached apart from ``values``, so that each
-        is a function of x alone: the two kernels round differently, by about 1e-16)."""
+        """m(x) and dm/dx from the gradient kernel, cached for the last x of this thread."""
         last = self._last
-        if getattr(last, "jx", None) is not None and np.array_equal(last.jx, x):
-            return last.jm, last.J
+        if getattr(last, "x", None) is not None and np.array_equal(last.x, x):
+            return last.m, last.J
         dk, dc = self._design(x)
         ms, msw, dms, dmsw = self.ev.mean_squares_gradient(self.speeds, self.roads, dk, dc, self.weighting)
-        last.jx, last.jm, last.J = x.copy(), self._select(ms, msw), self._select(dms, dmsw)[:, self.dcol]
-        return last.jm, last.J
+        last.x, last.m, last.J = x.copy(), self._select(ms, msw), self._select(dms, dmsw)[:, self.dcol]
+        return last.m, last.J
 
 
 class _MeanSquaresCallback(ca.Callback):

@@ -281,3 +281,121 @@ def test_band_rms_options(model):
     assert (standard["seat"] ** 2).sum() == pytest.approx((exact["seat"] ** 2).sum(), rel=0.1)
     err = _error(r.band_rms, method="trapezoid")
     assert err.field == "method" and err.value == "trapezoid" and "paper-standard-edges" in err.allowed
+
+
+def test_smallest_frequency_grid():
+    """Guards the lower limit of panels and order (>= 1, not > 1): one panel of one
+    Gauss-Legendre node is a valid grid, its node at the panel's log-midpoint sqrt(f_min f_max)
+    and its weight the integral of df / f over the range, ln(f_max / f_min)."""
+    g = FrequencyGrid(0.1, 50.0, 1, 1)
+    assert g.n == 1
+    assert g.f[0] == pytest.approx(math.sqrt(0.1 * 50.0), rel=1e-13)
+    assert g.weights[0] / g.f[0] == pytest.approx(math.log(500.0), rel=1e-13)
+
+
+def test_delays_depend_on_wheelbases_only(model):
+    """Guards T_i = (x_i - x_1) / V against a sum or a lost offset (the reference vehicle's steer
+    axle sits at x = 0, so only a shifted origin shows it): moving every axle by 0.7 m leaves
+    the delays, the direct solve and the evaluator's base response as they were."""
+    shifted = RideModel(Vehicle.reference())
+    shifted.axle_x = shifted.axle_x + 0.7
+    np.testing.assert_allclose(axle_delays(shifted, 20.0), axle_delays(model, 20.0), rtol=0, atol=1e-15)
+    np.testing.assert_allclose(axle_delays(model, 20.0), (model.axle_x - model.axle_x[0]) / 20.0, rtol=1e-15)
+    np.testing.assert_allclose(direct_transfer(shifted, SMALL.f, 20.0), direct_transfer(model, SMALL.f, 20.0),
+                               rtol=1e-12, atol=0)
+    road = [get_road("smooth-highway")]
+    for a, b in zip(RideEvaluator(shifted, SMALL, ELEMENTS).mean_squares([20.0], road),
+                    RideEvaluator(model, SMALL, ELEMENTS).mean_squares([20.0], road)):
+        np.testing.assert_allclose(a, b, rtol=1e-12, atol=0)
+
+
+@pytest.fixture()
+def kernel_calls(monkeypatch):
+    """The compiled kernels' factories, spied on: the list of (factory, r) calls made."""
+    from truckride.physics import kernel
+
+    calls = []
+    real_get, real_gradient = kernel.get, kernel.gradient
+    monkeypatch.setattr(kernel, "get", lambda r: calls.append(("get", r)) or real_get(r))
+    monkeypatch.setattr(kernel, "gradient", lambda: calls.append(("gradient", None)) or real_gradient())
+    return calls
+
+
+def _design(ev):
+    return 0.2 * ev.k0[None], -0.3 * ev.c0[None]
+
+
+def test_kernel_choice(model, kernel_calls):
+    """Guards the choice of path: the compiled kernels by default and with kernel="compiled",
+    the NumPy path with kernel="numpy", and no kernel at all without design elements. The two
+    paths give the same numbers (tests/test_response.py), so only the calls show which ran."""
+    from truckride.physics import kernel as kernels
+
+    if not kernels.available():
+        pytest.skip("numba is not installed")
+    ev = RideEvaluator(model, SMALL, ELEMENTS)
+    dk, dc = _design(ev)
+    road = [get_road("smooth-highway")]
+    for choice, used in ((None, True), ("compiled", True), ("numpy", False)):
+        kernel_calls.clear()
+        ev.mean_squares([20.0], road, dk, dc, kernel=choice)
+        assert (("get", 3) in kernel_calls) is used, (choice, kernel_calls)
+        kernel_calls.clear()
+        ev.mean_squares_gradient([20.0], road, dk[0], dc[0], kernel=choice)
+        assert (("gradient", None) in kernel_calls) is used, (choice, kernel_calls)
+    kernel_calls.clear()
+    RideEvaluator(model, SMALL).mean_squares([20.0], road)
+    assert kernel_calls == []
+
+
+def test_kernel_errors(model, monkeypatch):
+    """Guards the messages of a missing numba, an unknown weighting of the gradient, and a
+    singular design on each path: field, value and rule. The singular cases are forced with
+    stand-ins (a kernel that reports design 0 or frequency 0, an inverse that raises), since a
+    pivot that rounds to exactly zero cannot be set up from outside."""
+    from truckride.physics import kernel
+
+    ev = RideEvaluator(model, SMALL, ELEMENTS)
+    dk, dc = _design(ev)
+    road = [get_road("smooth-highway")]
+    err = _error(ev.mean_squares_gradient, [20.0], road, dk[0], dc[0], "Wx")
+    assert err.field == "weighting" and err.value == "Wx" and "Wk" in err.allowed and "Wd" in err.allowed
+    want = f"dk={dk[0].tolist()}, dc={dc[0].tolist()}"
+    monkeypatch.setattr(kernel, "get", lambda r: (lambda *args: 0))
+    monkeypatch.setattr(kernel, "gradient", lambda: (lambda *args: 0))
+    monkeypatch.setattr(kernel, "available", lambda: True)
+    err = _error(ev.mean_squares, [20.0], road, dk, dc)
+    assert err.field == "dk, dc" and err.value == f"design 0: {want}"
+    assert err.allowed == "make the dynamic stiffness singular at a grid frequency"
+    err = _error(ev.mean_squares_gradient, [20.0], road, dk[0], dc[0])
+    assert err.field == "dk, dc" and err.value == want
+    assert err.allowed == f"make the dynamic stiffness singular at {SMALL.f[0]:.4g} Hz"
+
+    def singular(a):
+        raise np.linalg.LinAlgError("Singular matrix")
+
+    monkeypatch.setattr(np.linalg, "inv", singular)
+    err = _error(ev.mean_squares_gradient, [20.0], road, dk[0], dc[0], kernel="numpy")
+    assert err.field == "dk, dc" and err.value == want
+    assert err.allowed == "make the dynamic stiffness singular at a grid frequency"
+    monkeypatch.setattr(kernel, "available", lambda: False)
+    for call in (lambda: ev.mean_squares([20.0], road, dk, dc, kernel="compiled"),
+                 lambda: ev.mean_squares_gradient([20.0], road, dk[0], dc[0], kernel="compiled")):
+        err = _error(call)
+        assert err.field == "kernel" and err.value == "compiled"
+        assert err.allowed == "needs numba, which is not installed (pip install numba); use kernel='numpy'"
+
+
+def test_gradient_road_weights_follow_the_roads(model):
+    """Guards the gradient's cache of road weights: a second call on other roads gets their
+    weights, not the first call's (as a fresh evaluator computes them)."""
+    ev = RideEvaluator(model, SMALL, ELEMENTS)
+    dk, dc = _design(ev)
+    ev.mean_squares_gradient([20.0, 25.0], [get_road("smooth-highway")] * 2, dk[0], dc[0])
+    other = [get_road("rough-runway"), get_road("smooth-highway")]
+    again = ev.mean_squares_gradient([20.0, 25.0], other, dk[0], dc[0])
+    fresh = RideEvaluator(model, SMALL, ELEMENTS).mean_squares_gradient([20.0, 25.0], other, dk[0], dc[0])
+    for a, b in zip(again, fresh):
+        np.testing.assert_array_equal(a, b)
+    # Without designs, mean_squares evaluates the base vehicle once.
+    assert ev.mean_squares([20.0], other[:1])[0].shape == (1, 1, 1, ev.n_outputs)

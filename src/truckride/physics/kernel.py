@@ -92,13 +92,138 @@ def get(r: int):
     return _KERNELS.get(key)
 
 
+def _lanes():
+    """The factorisation and solve both kernels share, compiled inline into each (numba
+    ``inline="always"``: the kernel stays one function, so its frequency loops still vectorise,
+    see :func:`_build`). Lanes are frequencies: each array's last index."""
+    if "lanes" in _KERNELS:
+        return _KERNELS["lanes"]
+    import numba
+
+    opts = dict(inline="always", fastmath={"reassoc", "contract", "arcp"}, boundscheck=False, nogil=True)
+
+    @numba.njit(**opts)
+    def form(dkd, dcd, w, Gr, Gi, dr, di, Ar, Ai):
+        """Delta = dk + j w dc into (dr, di) and A = I + Delta G into (Ar, Ai)."""
+        r, nf = dr.shape
+        for i in range(r):
+            a, b = dkd[i], dcd[i]
+            for f in range(nf):
+                dr[i, f] = a
+                di[i, f] = w[f] * b
+        for i in range(r):
+            for j in range(r):
+                for f in range(nf):
+                    Ar[i, j, f] = dr[i, f] * Gr[i, j, f] - di[i, f] * Gi[i, j, f]
+                    Ai[i, j, f] = dr[i, f] * Gi[i, j, f] + di[i, f] * Gr[i, j, f]
+            for f in range(nf):
+                Ar[i, i, f] += 1.0
+
+    @numba.njit(**opts)
+    def factorise(Ar, Ai, big, piv, swaps, ok):
+        """P A = L U in place, lane by lane (Golub and Van Loan, alg. 3.4.1), the pivots'
+        reciprocals on the diagonal; ok[f] = 0 where a pivot is exactly zero."""
+        r, nf = piv.shape
+        for f in range(nf):
+            ok[f] = 1.0
+        for k in range(r):
+            # Pivot of largest |z|^2 (no square root needed to compare).
+            for f in range(nf):
+                big[f] = Ar[k, k, f] * Ar[k, k, f] + Ai[k, k, f] * Ai[k, k, f]
+                piv[k, f] = k
+            for i in range(k + 1, r):
+                for f in range(nf):
+                    m2 = Ar[i, k, f] * Ar[i, k, f] + Ai[i, k, f] * Ai[i, k, f]
+                    if m2 > big[f]:
+                        big[f] = m2
+                        piv[k, f] = i
+            # Row exchanges, skipped where no frequency needs one (the usual case: the
+            # diagonal of I + Delta G dominates), which leaves the arithmetic unchanged.
+            swaps[k] = False
+            for f in range(nf):
+                if piv[k, f] != k:
+                    swaps[k] = True
+            for i in range(k + 1, r if swaps[k] else 0):
+                for j in range(r):
+                    for f in range(nf):
+                        sw = piv[k, f] == i
+                        ar, ai, xr, xi = Ar[k, j, f], Ai[k, j, f], Ar[i, j, f], Ai[i, j, f]
+                        Ar[k, j, f] = xr if sw else ar
+                        Ai[k, j, f] = xi if sw else ai
+                        Ar[i, j, f] = ar if sw else xr
+                        Ai[i, j, f] = ai if sw else xi
+            # The pivot's reciprocal replaces it: the solves multiply by it.
+            for f in range(nf):
+                pr, pi = Ar[k, k, f], Ai[k, k, f]
+                n2 = pr * pr + pi * pi
+                if n2 == 0.0:
+                    ok[f] = 0.0
+                    n2, pr, pi = 1.0, 1.0, 0.0
+                Ar[k, k, f] = pr / n2
+                Ai[k, k, f] = -pi / n2
+            for i in range(k + 1, r):
+                for f in range(nf):
+                    lr = Ar[i, k, f] * Ar[k, k, f] - Ai[i, k, f] * Ai[k, k, f]
+                    li = Ar[i, k, f] * Ai[k, k, f] + Ai[i, k, f] * Ar[k, k, f]
+                    Ar[i, k, f] = lr
+                    Ai[i, k, f] = li
+                for j in range(k + 1, r):
+                    for f in range(nf):
+                        lr, li = Ar[i, k, f], Ai[i, k, f]
+                        Ar[i, j, f] -= lr * Ar[k, j, f] - li * Ai[k, j, f]
+                        Ai[i, j, f] -= lr * Ai[k, j, f] + li * Ar[k, j, f]
+
+    @numba.njit(**opts)
+    def exchange(piv, swaps, k, br, bi):
+        """Step k's row exchange applied to a vector (r, nf): entries k and piv[k] swap, lane
+        by lane with selects; nothing where no lane exchanges at that step."""
+        r, nf = br.shape
+        for i in range(k + 1, r if swaps[k] else 0):
+            for f in range(nf):
+                sw = piv[k, f] == i
+                ar, ai, xr, xi = br[k, f], bi[k, f], br[i, f], bi[i, f]
+                br[k, f] = xr if sw else ar
+                bi[k, f] = xi if sw else ai
+                br[i, f] = ar if sw else xr
+                bi[i, f] = ai if sw else xi
+
+    @numba.njit(**opts)
+    def solve(Ar, Ai, piv, swaps, br, bi):
+        """b <- A^-1 b in place from ``factorise``'s factors: exchanges, L, then U."""
+        r, nf = br.shape
+        for k in range(r):
+            exchange(piv, swaps, k, br, bi)
+        for i in range(1, r):
+            for j in range(i):
+                for f in range(nf):
+                    br[i, f] -= Ar[i, j, f] * br[j, f] - Ai[i, j, f] * bi[j, f]
+                    bi[i, f] -= Ar[i, j, f] * bi[j, f] + Ai[i, j, f] * br[j, f]
+        for i in range(r - 1, -1, -1):
+            for j in range(i + 1, r):
+                for f in range(nf):
+                    br[i, f] -= Ar[i, j, f] * br[j, f] - Ai[i, j, f] * bi[j, f]
+                    bi[i, f] -= Ar[i, j, f] * bi[j, f] + Ai[i, j, f] * br[j, f]
+            for f in range(nf):
+                xr = br[i, f] * Ar[i, i, f] - bi[i, f] * Ai[i, i, f]
+                xi = br[i, f] * Ai[i, i, f] + bi[i, f] * Ar[i, i, f]
+                br[i, f] = xr
+                bi[i, f] = xi
+
+    _KERNELS["lanes"] = (form, factorise, exchange, solve)
+    return _KERNELS["lanes"]
+
+
 def _build(R: int):
     """The kernel for R design elements, or for any number (taken from ``dk``) if R = 0.
 
-    One long compiled loop nest on purpose: numba vectorises the frequency loops only while
-    the scratch arrays stay in one function (split, it cannot prove they do not alias).
+    One compiled loop nest on purpose: numba vectorises the frequency loops only while the
+    scratch arrays stay in one function (split into called functions, it cannot prove they do
+    not alias). The shared steps (:func:`_lanes`) are therefore inlined into it by numba, not
+    called: measured against the hand-written nest, the same bits and the same speed.
     """
     import numba
+
+    form, factorise, exchange, solve = _lanes()
 
     # reassoc: the sums over frequency may be vectorised; contract: fused multiply-adds;
     # arcp: x / y as x * (1 / y). All change rounding only; no "fast" flag assumes away NaN.
@@ -125,66 +250,8 @@ def _build(R: int):
         swaps = np.empty(r, np.bool_)
         first_singular = -1
         for d in range(nd):
-            # Delta = dk + s dc with s = j w.
-            for i in range(r):
-                a, b = dk[d, i], dc[d, i]
-                for f in range(nf):
-                    dr[i, f] = a
-                    di[i, f] = w[f] * b
-            for i in range(r):
-                for j in range(r):
-                    for f in range(nf):
-                        Ar[i, j, f] = dr[i, f] * Gr[i, j, f] - di[i, f] * Gi[i, j, f]
-                        Ai[i, j, f] = dr[i, f] * Gi[i, j, f] + di[i, f] * Gr[i, j, f]
-                for f in range(nf):
-                    Ar[i, i, f] += 1.0
-            for f in range(nf):
-                ok[f] = 1.0
-            for k in range(r):
-                for f in range(nf):
-                    big[f] = Ar[k, k, f] * Ar[k, k, f] + Ai[k, k, f] * Ai[k, k, f]
-                    piv[k, f] = k
-                for i in range(k + 1, r):
-                    for f in range(nf):
-                        m2 = Ar[i, k, f] * Ar[i, k, f] + Ai[i, k, f] * Ai[i, k, f]
-                        if m2 > big[f]:
-                            big[f] = m2
-                            piv[k, f] = i
-                # Row exchanges, skipped where no frequency needs one (the usual case: the
-                # diagonal of I + Delta G dominates), which leaves the arithmetic unchanged.
-                swaps[k] = False
-                for f in range(nf):
-                    if piv[k, f] != k:
-                        swaps[k] = True
-                for i in range(k + 1, r if swaps[k] else 0):
-                    for j in range(r):
-                        for f in range(nf):
-                            sw = piv[k, f] == i
-                            ar, ai, xr, xi = Ar[k, j, f], Ai[k, j, f], Ar[i, j, f], Ai[i, j, f]
-                            Ar[k, j, f] = xr if sw else ar
-                            Ai[k, j, f] = xi if sw else ai
-                            Ar[i, j, f] = ar if sw else xr
-                            Ai[i, j, f] = ai if sw else xi
-                # The pivot's reciprocal replaces it: the solves below multiply by it.
-                for f in range(nf):
-                    pr, pi = Ar[k, k, f], Ai[k, k, f]
-                    n2 = pr * pr + pi * pi
-                    if n2 == 0.0:
-                        ok[f] = 0.0
-                        n2, pr, pi = 1.0, 1.0, 0.0
-                    Ar[k, k, f] = pr / n2
-                    Ai[k, k, f] = -pi / n2
-                for i in range(k + 1, r):
-                    for f in range(nf):
-                        lr = Ar[i, k, f] * Ar[k, k, f] - Ai[i, k, f] * Ai[k, k, f]
-                        li = Ar[i, k, f] * Ai[k, k, f] + Ai[i, k, f] * Ar[k, k, f]
-                        Ar[i, k, f] = lr
-                        Ai[i, k, f] = li
-                    for j in range(k + 1, r):
-                        for f in range(nf):
-                            lr, li = Ar[i, k, f], Ai[i, k, f]
-                            Ar[i, j, f] -= lr * Ar[k, j, f] - li * Ai[k, j, f]
-                            Ai[i, j, f] -= lr * Ai[k, j, f] + li * Ar[k, j, f]
+            form(dk[d], dc[d], w, Gr, Gi, dr, di, Ar, Ai)
+            factorise(Ar, Ai, big, piv, swaps, ok)
             for f in range(nf):
                 if ok[f] == 0.0 and first_singular < 0:
                     first_singular = d
@@ -193,30 +260,7 @@ def _build(R: int):
                     for f in range(nf):
                         br[i, f] = dr[i, f] * P0r[s, i, f] - di[i, f] * P0i[s, i, f]
                         bi[i, f] = dr[i, f] * P0i[s, i, f] + di[i, f] * P0r[s, i, f]
-                for k in range(r):
-                    for i in range(k + 1, r if swaps[k] else 0):
-                        for f in range(nf):
-                            sw = piv[k, f] == i
-                            ar, ai, xr, xi = br[k, f], bi[k, f], br[i, f], bi[i, f]
-                            br[k, f] = xr if sw else ar
-                            bi[k, f] = xi if sw else ai
-                            br[i, f] = ar if sw else xr
-                            bi[i, f] = ai if sw else xi
-                for i in range(1, r):
-                    for j in range(i):
-                        for f in range(nf):
-                            br[i, f] -= Ar[i, j, f] * br[j, f] - Ai[i, j, f] * bi[j, f]
-                            bi[i, f] -= Ar[i, j, f] * bi[j, f] + Ai[i, j, f] * br[j, f]
-                for i in range(r - 1, -1, -1):
-                    for j in range(i + 1, r):
-                        for f in range(nf):
-                            br[i, f] -= Ar[i, j, f] * br[j, f] - Ai[i, j, f] * bi[j, f]
-                            bi[i, f] -= Ar[i, j, f] * bi[j, f] + Ai[i, j, f] * br[j, f]
-                    for f in range(nf):
-                        xr = br[i, f] * Ar[i, i, f] - bi[i, f] * Ai[i, i, f]
-                        xi = br[i, f] * Ai[i, i, f] + bi[i, f] * Ar[i, i, f]
-                        br[i, f] = xr
-                        bi[i, f] = xi
+                solve(Ar, Ai, piv, swaps, br, bi)
                 for o in range(no):
                     if R:
                         # H = Y0 - E y, frequency by frequency with the sum over the R design
@@ -278,8 +322,11 @@ def gradient():
 
 
 def _build_gradient():
-    """Compile the gradient kernel (see :func:`gradient`); one loop nest, as in :func:`_build`."""
+    """Compile the gradient kernel (see :func:`gradient`); one loop nest with the shared steps
+    inlined, as in :func:`_build`."""
     import numba
+
+    form, factorise, exchange, solve = _lanes()
 
     # The same fastmath flags as the mean-squares kernel: rounding changes only.
     @numba.njit(cache=True, fastmath={"reassoc", "contract", "arcp"}, boundscheck=False, nogil=True)
@@ -313,96 +360,18 @@ def _build_gradient():
         msw[:] = 0.0
         dms[:] = 0.0
         dmsw[:] = 0.0
-        # Delta = dk + s dc with s = j w, and A = I + Delta G.
-        for i in range(r):
-            for f in range(nf):
-                dr[i, f] = dk[i]
-                di[i, f] = w[f] * dc[i]
-        for i in range(r):
-            for j in range(r):
-                for f in range(nf):
-                    Ar[i, j, f] = dr[i, f] * Gr[i, j, f] - di[i, f] * Gi[i, j, f]
-                    Ai[i, j, f] = dr[i, f] * Gi[i, j, f] + di[i, f] * Gr[i, j, f]
-            for f in range(nf):
-                Ar[i, i, f] += 1.0
-        for f in range(nf):
-            ok[f] = 1.0
-        # P A = L U in place, the pivots' reciprocals on the diagonal (as the mean-squares kernel).
-        for k in range(r):
-            for f in range(nf):
-                big[f] = Ar[k, k, f] * Ar[k, k, f] + Ai[k, k, f] * Ai[k, k, f]
-                piv[k, f] = k
-            for i in range(k + 1, r):
-                for f in range(nf):
-                    m2 = Ar[i, k, f] * Ar[i, k, f] + Ai[i, k, f] * Ai[i, k, f]
-                    if m2 > big[f]:
-                        big[f] = m2
-                        piv[k, f] = i
-            swaps[k] = False
-            for f in range(nf):
-                if piv[k, f] != k:
-                    swaps[k] = True
-            for i in range(k + 1, r if swaps[k] else 0):
-                for j in range(r):
-                    for f in range(nf):
-                        sw = piv[k, f] == i
-                        ar, ai, br, bi = Ar[k, j, f], Ai[k, j, f], Ar[i, j, f], Ai[i, j, f]
-                        Ar[k, j, f] = br if sw else ar
-                        Ai[k, j, f] = bi if sw else ai
-                        Ar[i, j, f] = ar if sw else br
-                        Ai[i, j, f] = ai if sw else bi
-            for f in range(nf):
-                pr, pi = Ar[k, k, f], Ai[k, k, f]
-                n2 = pr * pr + pi * pi
-                if n2 == 0.0:
-                    ok[f] = 0.0
-                    n2, pr, pi = 1.0, 1.0, 0.0
-                Ar[k, k, f] = pr / n2
-                Ai[k, k, f] = -pi / n2
-            for i in range(k + 1, r):
-                for f in range(nf):
-                    lr = Ar[i, k, f] * Ar[k, k, f] - Ai[i, k, f] * Ai[k, k, f]
-                    li = Ar[i, k, f] * Ai[k, k, f] + Ai[i, k, f] * Ar[k, k, f]
-                    Ar[i, k, f] = lr
-                    Ai[i, k, f] = li
-                for j in range(k + 1, r):
-                    for f in range(nf):
-                        lr, li = Ar[i, k, f], Ai[i, k, f]
-                        Ar[i, j, f] -= lr * Ar[k, j, f] - li * Ai[k, j, f]
-                        Ai[i, j, f] -= lr * Ai[k, j, f] + li * Ar[k, j, f]
+        form(dk, dc, w, Gr, Gi, dr, di, Ar, Ai)
+        factorise(Ar, Ai, big, piv, swaps, ok)
         for f in range(nf):
             if ok[f] == 0.0:
                 return f
-        # Per speed: y = A^-1 Delta P0 (exchanges, L, then U), and D X = P0 - G y.
+        # Per speed: y = A^-1 Delta P0 and D X = P0 - G y.
         for u in range(ns):
             for i in range(r):
                 for f in range(nf):
                     yr[u, i, f] = dr[i, f] * P0r[u, i, f] - di[i, f] * P0i[u, i, f]
                     yi[u, i, f] = dr[i, f] * P0i[u, i, f] + di[i, f] * P0r[u, i, f]
-            for k in range(r):
-                for i in range(k + 1, r if swaps[k] else 0):
-                    for f in range(nf):
-                        sw = piv[k, f] == i
-                        ar, ai, br, bi = yr[u, k, f], yi[u, k, f], yr[u, i, f], yi[u, i, f]
-                        yr[u, k, f] = br if sw else ar
-                        yi[u, k, f] = bi if sw else ai
-                        yr[u, i, f] = ar if sw else br
-                        yi[u, i, f] = ai if sw else bi
-            for i in range(1, r):
-                for j in range(i):
-                    for f in range(nf):
-                        yr[u, i, f] -= Ar[i, j, f] * yr[u, j, f] - Ai[i, j, f] * yi[u, j, f]
-                        yi[u, i, f] -= Ar[i, j, f] * yi[u, j, f] + Ai[i, j, f] * yr[u, j, f]
-            for i in range(r - 1, -1, -1):
-                for j in range(i + 1, r):
-                    for f in range(nf):
-                        yr[u, i, f] -= Ar[i, j, f] * yr[u, j, f] - Ai[i, j, f] * yi[u, j, f]
-                        yi[u, i, f] -= Ar[i, j, f] * yi[u, j, f] + Ai[i, j, f] * yr[u, j, f]
-                for f in range(nf):
-                    ar = yr[u, i, f] * Ar[i, i, f] - yi[u, i, f] * Ai[i, i, f]
-                    ai = yr[u, i, f] * Ai[i, i, f] + yi[u, i, f] * Ar[i, i, f]
-                    yr[u, i, f] = ar
-                    yi[u, i, f] = ai
+            solve(Ar, Ai, piv, swaps, yr[u], yi[u])
             for i in range(r):
                 for f in range(nf):
                     xr[u, i, f] = P0r[u, i, f]
@@ -433,14 +402,7 @@ def _build_gradient():
                         tr[j, f] -= tr[i, f] * Ar[i, j, f] - ti[i, f] * Ai[i, j, f]
                         ti[j, f] -= tr[i, f] * Ai[i, j, f] + ti[i, f] * Ar[i, j, f]
             for k in range(r - 1, -1, -1):
-                for i in range(k + 1, r if swaps[k] else 0):
-                    for f in range(nf):
-                        sw = piv[k, f] == i
-                        ar, ai, br, bi = tr[k, f], ti[k, f], tr[i, f], ti[i, f]
-                        tr[k, f] = br if sw else ar
-                        ti[k, f] = bi if sw else ai
-                        tr[i, f] = ar if sw else br
-                        ti[i, f] = ai if sw else bi
+                exchange(piv, swaps, k, tr, ti)
             a = acc[o]
             for u in range(ns):
                 # H = Y0 - E y for this output and speed.

@@ -211,6 +211,39 @@ EQUIVALENT: dict[str, str] = {
         "instead of 16: the blocks only bound the memory, each design's values are the same",
     **{f"truckride.physics.response.x\u01c1RideEvaluator\u01c1mean_squares__mutmut_{i}": "speeds converted without "
        "dtype, as in transfer: the same values" for i in (5, 7)},
+    **{f"truckride.physics.response.x\u01c1RideEvaluator\u01c1{f}__mutmut_{i}": "the cache is cleared at 64 or 65 "
+       "entries instead of above 64: a memory bound only, the values are recomputed the same"
+       for f, ids in (("_base_response", (3, 4)), ("_road_weights_split", (4, 5)),
+                      ("mean_squares_gradient", (52, 53))) for i in ids},
+    **{f"truckride.physics.response.x\u01c1RideEvaluator\u01c1mean_squares_gradient__mutmut_{i}": "speeds, dk or dc "
+       "converted without dtype: integer input gives the same values (every use multiplies or divides "
+       "by floats, and _check_design converts the design anew)" for i in (4, 6, 32, 34, 43, 45)},
+    **{f"truckride.physics.response.x\u01c1RideEvaluator\u01c1mean_squares_gradient__mutmut_{i}": "reshapes one "
+       "design's (r,) changes with None (no change) or (1, -2) (NumPy takes any negative length as the "
+       "unknown one): _check_design makes them (1, r) either way" for i in (28, 37, 39, 48)},
+    **{f"truckride.physics.response.x\u01c1RideEvaluator\u01c1_check_design__mutmut_{i}": "skips the fast path "
+       "(float64 arrays of the right shape returned as they are): the general path converts and checks "
+       "them to the same arrays" for i in (10, 12, 14, 15, 16, 17)},
+    **{f"truckride.physics.response.x\u01c1RideEvaluator\u01c1_check_design__mutmut_{i}": "dk or dc converted "
+       "without dtype: only integer designs differ, and every use promotes them to float or complex"
+       for i in (29, 31, 39, 41)},
+    **{f"truckride.physics.response.x\u01c1RideEvaluator\u01c1_base_response__mutmut_{i}": "np.transpose without "
+       "axes reverses them, which for these 3-D arrays is (2, 1, 0)" for i in (17, 19, 25, 27)},
+    **{f"truckride.physics.response.x_direct_transfer__mutmut_{i}": "frequencies converted without dtype: "
+       "integer frequencies give the same values (s = 2j pi f is complex)" for i in (8, 10)},
+    **{f"truckride.physics.response.x\u01c1RideEvaluator\u01c1mean_squares__mutmut_{i}": "blocks of one design "
+       "stepping by one (range without a step) or a block running to the end (hi = None): the blocks "
+       "overlap or grow, each design's values are the same" for i in (65, 67)},
+    "truckride.physics.response.x\u01c1RideEvaluator\u01c1_transfer__mutmut_3": "r = None skips the shortcut "
+        "for an evaluator without design elements; the general path solves the empty update to the "
+        "same base response",
+    "truckride.physics.response.x\u01c1RideEvaluator\u01c1_use_compiled__mutmut_21": "kernel='compiled' with no "
+        "design elements takes the run-time-r kernel instead of the NumPy path: with r = 0 it returns "
+        "the base response, the same values",
+    "truckride.physics.response.x\u01c1RideEvaluator\u01c1_gradient_kernel__mutmut_7": "asks whether a kernel "
+        "for r = 2 instead of 1 can be had: only numba's presence decides either",
+    "truckride.physics.response.x\u01c1RideEvaluator\u01c1__init____mutmut_134": "marks the outputs without a "
+        "weighted column with -2 instead of -1: the kernels test a >= 0",
     "truckride.physics.iso2631.xǁ_Integratorǁcumulative__mutmut_24": "at a node f_i, side='left' takes segment "
         "i-1 up to its right end instead of segment i from its left end: the same integral (to rounding)",
     # nondominated

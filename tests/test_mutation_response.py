@@ -137,6 +137,8 @@ def test_evaluator_errors_and_design_shapes(model):
     ev = RideEvaluator(model, SMALL, ELEMENTS)
     assert ev.frequencies is SMALL and ev.n_outputs == len(output_specs(model))
     assert ev.design_elements == tuple(ELEMENTS)
+    # The output columns' names, "quantity:location" as RideResult reads them.
+    assert ev.labels == [f"{o.quantity}:{o.location}" for o in output_specs(model)]
     table = model.table
     np.testing.assert_array_equal(ev.k0, [table.k[table.index(n)] for n in ELEMENTS])
     np.testing.assert_array_equal(ev.c0, [table.c[table.index(n)] for n in ELEMENTS])
@@ -303,10 +305,10 @@ def test_delays_depend_on_wheelbases_only(model):
     np.testing.assert_allclose(axle_delays(model, 20.0), (model.axle_x - model.axle_x[0]) / 20.0, rtol=1e-15)
     np.testing.assert_allclose(direct_transfer(shifted, SMALL.f, 20.0), direct_transfer(model, SMALL.f, 20.0),
                                rtol=1e-12, atol=0)
-    road = [get_road("smooth-highway")]
-    for a, b in zip(RideEvaluator(shifted, SMALL, ELEMENTS).mean_squares([20.0], road),
-                    RideEvaluator(model, SMALL, ELEMENTS).mean_squares([20.0], road)):
-        np.testing.assert_allclose(a, b, rtol=1e-12, atol=0)
+    # Complex transfer functions, not mean squares: a wrong delay common to every axle only
+    # turns their phase, which a PSD does not see.
+    np.testing.assert_allclose(RideEvaluator(shifted, SMALL, ELEMENTS).transfer([20.0]),
+                               RideEvaluator(model, SMALL, ELEMENTS).transfer([20.0]), rtol=1e-12, atol=0)
 
 
 @pytest.fixture()

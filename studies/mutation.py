@@ -336,11 +336,13 @@ NOTES = {
     "limits": "A full second run with tests/test_mutation_limits.py (every validation error's field, value "
               "and rule; the EU builder called directly, since the built-in sets are made at import, "
               "before mutmut's per-test bookkeeping; spacing tolerance edges); the first run scored 66.2 %.",
-    "response": "Stopped after 13 min (the machine was shared with a full test run): 128 of the 604 "
-                "mutants of the subset below were run, those with the cheapest tests first (mutmut's "
-                "order: the error checks, FrequencyGrid, RideEvaluator's option handling and the start "
-                "of mean_squares); the other 476 are not counted. tests/test_mutation_response.py was "
-                "in place from the start.",
+    "response": "The whole subset, closed-form gradient included (1031 mutants). The first run, with "
+                "the tests written against an earlier partial run, left 2 non-equivalent survivors, "
+                "both killed on the rerun: a sum instead of a difference in the base response's "
+                "delays (a delay common to every axle only turns the phase, so the new test compares "
+                "complex transfer functions after shifting the x origin) and the output labels. The "
+                "one left is a crash, not a survivor: swapaxes(q, 2, 2) leaves the road weights in the "
+                "wrong layout, and the kernel (bounds checks off) reads past them.",
     "nondominated": "The first run (without tests/test_mutation_nondominated.py) left 4 non-equivalent "
                     "survivors, all killed on the rerun with it (boolean and integer objectives, None and "
                     "text in a list of rows, a dominator whose rounded coordinate sum ties in a later "

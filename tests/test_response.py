@@ -450,3 +450,40 @@ def test_unknown_kernel(model):
         ev.mean_squares([SPEED], [get_road("smooth-highway")], [[1.0]], [[0.0]], kernel="fortran")
     with pytest.raises(ParameterError, match="weighting"):
         ev.mean_squares([SPEED], [get_road("smooth-highway")], [[1.0]], [[0.0]], weighting="Wz")
+
+
+_CACHE_PROBE = """
+import json, sys
+import numpy as np
+from truckride.physics.model import RideModel
+from truckride.physics.response import FrequencyGrid, RideEvaluator
+from truckride.physics.road import get_road
+from truckride.physics.vehicle import Vehicle
+from truckride.physics import kernel
+ev = RideEvaluator(RideModel(Vehicle.reference()), FrequencyGrid(0.5, 20.0, 2, 2), ["seat"])
+road = [get_road("smooth-highway")]
+ev.mean_squares([20.0], road, np.full((1, 1), 100.0), np.zeros((1, 1)), kernel="compiled")
+ev.mean_squares_gradient([20.0], road, np.full(1, 100.0), np.zeros(1), kernel="compiled")
+print(json.dumps({name: [sum(d.stats.cache_hits.values()), sum(d.stats.cache_misses.values())]
+                  for name, d in (("values", kernel.get(1)), ("gradient", kernel.gradient()))}))
+"""
+
+
+@needs_numba
+def test_compiled_kernels_load_from_the_cache_in_a_new_process(tmp_path):
+    """A second process loads both kernels from numba's on-disk cache instead of compiling them
+    (10-30 s each: every worker, test run and CLI call would pay it). Guards the kernels against
+    closure variables that differ between processes (numba keys a cached closure on them: a
+    dispatcher there made every process compile anew)."""
+    import json
+    import os
+    import subprocess
+    import sys
+
+    env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path))
+    runs = [json.loads(subprocess.run([sys.executable, "-c", _CACHE_PROBE], env=env, check=True,
+                                      capture_output=True, text=True).stdout.strip().splitlines()[-1])
+            for _ in range(2)]
+    for name in ("values", "gradient"):
+        assert runs[0][name][1] >= 1, (name, runs)        # the first process compiled (a miss)
+        assert runs[1][name] == [1, 0], (name, runs)      # the second loaded it: a hit, no miss

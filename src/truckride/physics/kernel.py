@@ -92,6 +92,10 @@ def get(r: int):
     return _KERNELS.get(key)
 
 
+#: The steps the kernels share (set by :func:`_lanes`, read by the kernels as globals).
+_lane_form = _lane_factorise = _lane_exchange = _lane_solve = None
+
+
 def _lanes():
     """The factorisation and solve both kernels share, compiled inline into each (numba
     ``inline="always"``: the kernel stays one function, so its frequency loops still vectorise,
@@ -192,7 +196,7 @@ def _lanes():
         """b <- A^-1 b in place from ``factorise``'s factors: exchanges, L, then U."""
         r, nf = br.shape
         for k in range(r):
-            exchange(piv, swaps, k, br, bi)
+            _lane_exchange(piv, swaps, k, br, bi)
         for i in range(1, r):
             for j in range(i):
                 for f in range(nf):
@@ -209,6 +213,11 @@ def _lanes():
                 br[i, f] = xr
                 bi[i, f] = xi
 
+    # Module globals, not closure variables of the kernels: numba keys a cached closure on
+    # its variables, and a dispatcher pickles differently in every process, so each process
+    # would compile the kernels anew; globals are not part of the key.
+    g = globals()
+    g["_lane_form"], g["_lane_factorise"], g["_lane_exchange"], g["_lane_solve"] = form, factorise, exchange, solve
     _KERNELS["lanes"] = (form, factorise, exchange, solve)
     return _KERNELS["lanes"]
 
@@ -223,7 +232,7 @@ def _build(R: int):
     """
     import numba
 
-    form, factorise, exchange, solve = _lanes()
+    _lanes()      # defines the _lane_* helpers the kernel inlines
 
     # reassoc: the sums over frequency may be vectorised; contract: fused multiply-adds;
     # arcp: x / y as x * (1 / y). All change rounding only; no "fast" flag assumes away NaN.
@@ -250,8 +259,8 @@ def _build(R: int):
         swaps = np.empty(r, np.bool_)
         first_singular = -1
         for d in range(nd):
-            form(dk[d], dc[d], w, Gr, Gi, dr, di, Ar, Ai)
-            factorise(Ar, Ai, big, piv, swaps, ok)
+            _lane_form(dk[d], dc[d], w, Gr, Gi, dr, di, Ar, Ai)
+            _lane_factorise(Ar, Ai, big, piv, swaps, ok)
             for f in range(nf):
                 if ok[f] == 0.0 and first_singular < 0:
                     first_singular = d
@@ -260,7 +269,7 @@ def _build(R: int):
                     for f in range(nf):
                         br[i, f] = dr[i, f] * P0r[s, i, f] - di[i, f] * P0i[s, i, f]
                         bi[i, f] = dr[i, f] * P0i[s, i, f] + di[i, f] * P0r[s, i, f]
-                solve(Ar, Ai, piv, swaps, br, bi)
+                _lane_solve(Ar, Ai, piv, swaps, br, bi)
                 for o in range(no):
                     if R:
                         # H = Y0 - E y, frequency by frequency with the sum over the R design
@@ -326,7 +335,7 @@ def _build_gradient():
     inlined, as in :func:`_build`."""
     import numba
 
-    form, factorise, exchange, solve = _lanes()
+    _lanes()      # defines the _lane_* helpers the kernel inlines
 
     # The same fastmath flags as the mean-squares kernel: rounding changes only.
     @numba.njit(cache=True, fastmath={"reassoc", "contract", "arcp"}, boundscheck=False, nogil=True)
@@ -360,8 +369,8 @@ def _build_gradient():
         msw[:] = 0.0
         dms[:] = 0.0
         dmsw[:] = 0.0
-        form(dk, dc, w, Gr, Gi, dr, di, Ar, Ai)
-        factorise(Ar, Ai, big, piv, swaps, ok)
+        _lane_form(dk, dc, w, Gr, Gi, dr, di, Ar, Ai)
+        _lane_factorise(Ar, Ai, big, piv, swaps, ok)
         for f in range(nf):
             if ok[f] == 0.0:
                 return f
@@ -371,7 +380,7 @@ def _build_gradient():
                 for f in range(nf):
                     yr[u, i, f] = dr[i, f] * P0r[u, i, f] - di[i, f] * P0i[u, i, f]
                     yi[u, i, f] = dr[i, f] * P0i[u, i, f] + di[i, f] * P0r[u, i, f]
-            solve(Ar, Ai, piv, swaps, yr[u], yi[u])
+            _lane_solve(Ar, Ai, piv, swaps, yr[u], yi[u])
             for i in range(r):
                 for f in range(nf):
                     xr[u, i, f] = P0r[u, i, f]
@@ -402,7 +411,7 @@ def _build_gradient():
                         tr[j, f] -= tr[i, f] * Ar[i, j, f] - ti[i, f] * Ai[i, j, f]
                         ti[j, f] -= tr[i, f] * Ai[i, j, f] + ti[i, f] * Ar[i, j, f]
             for k in range(r - 1, -1, -1):
-                exchange(piv, swaps, k, tr, ti)
+                _lane_exchange(piv, swaps, k, tr, ti)
             a = acc[o]
             for u in range(ns):
                 # H = Y0 - E y for this output and speed.

@@ -281,7 +281,7 @@ def main(argv=None) -> int:
         f"- Worker start-up (first two-worker run minus the fastest warm one): {startup:.1f} s; "
         "loky keeps the workers for later runs.",
         f"- Tables of {', '.join(map(str, tables))} identical bit for bit: {'yes' if identical else 'NO'} "
-        "(1, 2: loky workers; dask: the LocalCluster).",
+        "(1, 2: loky workers" + ("; dask: the LocalCluster)." if "dask" in tables else ")."),
         f"- Machine load: other processes kept {warm['other_cores_busy'].min():.2f} to "
         f"{warm['other_cores_busy'].max():.2f} of the {os.cpu_count()} cores busy during the runs "
         "(from /proc/stat less this run's own CPU time); 1-minute load average "

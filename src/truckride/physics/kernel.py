@@ -100,8 +100,9 @@ def _lanes():
     """The factorisation and solve both kernels share, compiled inline into each (numba
     ``inline="always"``: the kernel stays one function, so its frequency loops still vectorise,
     see :func:`_build`). Lanes are frequencies: each array's last index."""
-    if "lanes" in _KERNELS:
-        return _KERNELS["lanes"]
+    global _lane_form, _lane_factorise, _lane_exchange, _lane_solve
+    if _lane_form is not None:
+        return
     import numba
 
     opts = dict(inline="always", fastmath={"reassoc", "contract", "arcp"}, boundscheck=False, nogil=True)
@@ -216,10 +217,7 @@ def _lanes():
     # Module globals, not closure variables of the kernels: numba keys a cached closure on
     # its variables, and a dispatcher pickles differently in every process, so each process
     # would compile the kernels anew; globals are not part of the key.
-    g = globals()
-    g["_lane_form"], g["_lane_factorise"], g["_lane_exchange"], g["_lane_solve"] = form, factorise, exchange, solve
-    _KERNELS["lanes"] = (form, factorise, exchange, solve)
-    return _KERNELS["lanes"]
+    _lane_form, _lane_factorise, _lane_exchange, _lane_solve = form, factorise, exchange, solve
 
 
 def _build(R: int):

@@ -136,13 +136,64 @@ def test_study_check_and_the_confirmation_threshold(capsys, tmp_path):
     solves = len(par["fronts"]) * (FAR_END_STARTS + par["sweep_points"] * par["n_starts"])
     assert f"Pareto: {len(par['fronts'])} front(s), {solves} IPOPT solves" in out
     assert "estimated run time:" in out and "ms per design evaluation" in out
-    # A file that sets only its name runs the default grid: 12 variables at 3 levels.
+    assert "will ask for --yes" not in out
+    # A file that sets only its name runs the default grid: 12 variables at 3 levels, whose
+    # files (2 x 531441 designs x about 2.2 kB in .npz) are over the 1 GB limit whatever this
+    # machine's speed.
     f = tmp_path / "named.toml"
     f.write_text("[study]\nname = 'named'\n")
     code, out, _ = run(capsys, "study", "check", f)
-    assert code == 0 and "grid: 531441" in out and "will ask for --yes" in out
-    one_line_error(*run(capsys, "study", "run", f, "--out", tmp_path / "o")[::2], "rerun with --yes", "531441")
+    assert code == 0 and "grid: 531441" in out and "GB of grid files" in out and "will ask for --yes" in out
+    one_line_error(*run(capsys, "study", "run", f, "--out", tmp_path / "o")[::2], "rerun with --yes", "531441",
+                   "GB of grid files")
     assert not (tmp_path / "o").exists()
+
+
+def test_the_run_time_threshold_asks_on_the_estimate_alone(capsys, tmp_path, monkeypatch):
+    """The time threshold reads the estimate from measured rates: with the rates fixed, a
+    study just over CONFIRM_ABOVE_S is refused without --yes and one just under runs."""
+    from truckride.study import runner
+    f = tmp_path / "s.toml"
+    f.write_text("[study]\nname = 'small'\n[load_cases]\nladen = 'reference'\n"
+                 "[design]\nnames = ['seat.damping', 'seat.stiffness']\nlevels = 3\n"
+                 "[[scenarios]]\nroad = 'smooth-highway'\nspeed_kmh = 60.0\n"
+                 "[search.nlp]\nenabled = false\n[search.pareto]\nenabled = false\n")
+    n_designs = 9
+    for factor, asks in ((1.01, True), (0.99, False)):
+        rates = {"s_per_design": factor * runner.CONFIRM_ABOVE_S / n_designs, "s_per_batch": 0.0,
+                 "npz_bytes_per_design": 1.0, "csv_bytes_per_design": 1.0, "s_per_iteration": None,
+                 "s_per_solve": 0.0}
+        monkeypatch.setattr(runner, "measure_rates", lambda problem, nlp=True, rates=rates: rates)
+        code, out, _ = run(capsys, "study", "check", f)
+        assert code == 0 and ("will ask for --yes" in out) == asks, out
+        if asks:
+            one_line_error(*run(capsys, "study", "run", f, "--out", tmp_path / "o")[::2], "rerun with --yes",
+                           "15 min")
+    assert not (tmp_path / "o").exists()
+    code, out, _ = run(capsys, "study", "run", f, "--out", tmp_path / "o", "--no-progress")
+    assert code == 0 and (tmp_path / "o" / "report.html").is_file()
+
+
+def test_estimate_adds_each_chunk_and_solve_fixed_cost():
+    """The estimate's cost model, against the same sums written out: chunks x fixed cost +
+    designs x per-design cost over the workers, and per IPOPT solve its set-up plus
+    min(max_iter, TYPICAL_IPOPT_ITERATIONS) iterations."""
+    import math
+
+    from truckride.search.grid import default_chunk_size
+    from truckride.study.runner import TYPICAL_IPOPT_ITERATIONS, estimate
+    rates = {"s_per_design": 3e-4, "s_per_batch": 0.02, "npz_bytes_per_design": 2000.0,
+             "csv_bytes_per_design": 5000.0, "s_per_iteration": 0.01, "s_per_solve": 0.1}
+    p = {"scenarios": 4, "grid_designs": 531441, "nlp_starts": 4, "pareto_solves": 52,
+         "grid": {"n_jobs": 1}, "nlp": {"n_jobs": 1, "max_iter": 200}, "pareto": {"n_jobs": 1, "max_iter": 10}}
+    est = estimate(p, rates)
+    chunks = math.ceil(531441 / default_chunk_size(531441, 4))
+    assert est["grid_s"] == pytest.approx(chunks * 0.02 + 531441 * 3e-4, rel=1e-12)
+    assert est["nlp_s"] == pytest.approx(4 * (0.1 + TYPICAL_IPOPT_ITERATIONS * 0.01), rel=1e-12)
+    assert est["pareto_s"] == pytest.approx(52 * (0.1 + 10 * 0.01), rel=1e-12)
+    assert est["grid_bytes"] == pytest.approx(531441 * 2 * 2000.0)       # over CSV_MAX_DESIGNS: npz twice
+    small = estimate({**p, "grid_designs": 729}, rates)
+    assert small["grid_bytes"] == pytest.approx(729 * (2000.0 + 2 * 5000.0))   # chunks carry CSV rows
 
 
 def test_study_init_writes_a_file_that_checks(capsys, tmp_path):

@@ -167,3 +167,30 @@ def test_every_example_study_runs_in_quick_mode(path, tmp_path):
     assert study["chosen"]["metrics"]["objective"] <= study["baseline"]["metrics"]["objective"]
     html = result.report_html.read_text()
     assert html.count(IMG) >= 6 and "<table" in html
+
+
+def test_a_grid_saved_as_npz_is_checked_and_reported(tmp_path, monkeypatch):
+    """A grid over CSV_MAX_DESIGNS saves table.npz, not table.csv: the run's results check
+    counts its rows, the report reads it, and a truncated or stale table.npz is refused by
+    name. (A 3^12 default grid, 531441 designs, failed at its report on this before.)"""
+    import truckride.search.grid as grid_mod
+    from truckride.study.resultsdir import check_results
+    monkeypatch.setattr(grid_mod, "CSV_MAX_DESIGNS", 4)
+    cfg = {"study": {"name": "npz"}, "load_cases": {"laden": "reference"},
+           "design": {"names": ["seat.damping", "seat.stiffness"], "levels": 3},
+           "scenarios": [{"road": "smooth-highway", "speed_kmh": 60.0}],
+           "search": {"nlp": {"enabled": False}, "pareto": {"enabled": False}}}
+    result = run_study(cfg, tmp_path, progress=False)
+    assert (tmp_path / "grid" / "table.npz").is_file() and not (tmp_path / "grid" / "table.csv").exists()
+    rows = check_results(tmp_path)["rows"]
+    assert rows["grid/table.npz"] == 9 and "grid/table.csv" not in rows
+    assert "Grid (full): 9 designs" in result.report_html.read_text()
+    study = json.loads((tmp_path / "study.json").read_text())
+    study["stages"]["grid"]["n_designs"] = 10
+    (tmp_path / "study.json").write_text(json.dumps(study))
+    with pytest.raises(ParameterError, match="table.npz.*9 rows where study.json records 10"):
+        check_results(tmp_path)
+    data = (tmp_path / "grid" / "table.npz").read_bytes()
+    (tmp_path / "grid" / "table.npz").write_bytes(data[: len(data) // 2])
+    with pytest.raises(ParameterError, match="table.npz.*corrupt or truncated"):
+        check_results(tmp_path)

@@ -308,15 +308,27 @@ def _check_study(path, quick: bool):
     return cfg, p, estimate(p, rates), rates
 
 
+def _over_thresholds(est: dict) -> list[str]:
+    """What makes a study one to confirm: its run time, its disk use, both or neither."""
+    from truckride.study.runner import CONFIRM_ABOVE_BYTES, CONFIRM_ABOVE_S
+    over = []
+    if est["total_s"] > CONFIRM_ABOVE_S:
+        over.append(f"{_fmt_s(est['total_s'])} on this machine (over the {_fmt_s(CONFIRM_ABOVE_S)} a study may "
+                    "take unasked)")
+    if est["grid_bytes"] > CONFIRM_ABOVE_BYTES:
+        over.append(f"{est['grid_bytes'] / 1e9:.1f} GB of grid files (over the {CONFIRM_ABOVE_BYTES / 1e9:.0f} GB "
+                    "a study may write unasked)")
+    return over
+
+
 def _confirm(path, quick: bool, yes: bool) -> None:
-    from truckride.study.runner import CONFIRM_ABOVE_S
     if yes:
         return
     _, p, est, _ = _check_study(path, quick)
-    if est["total_s"] > CONFIRM_ABOVE_S:
-        raise ParameterError("study", str(path), f"is estimated to take {_fmt_s(est['total_s'])} on this machine "
-                             f"({p['grid_designs']} grid designs, {est['grid_bytes'] / 1e6:.0f} MB of chunks), "
-                             f"over the {_fmt_s(CONFIRM_ABOVE_S)} that run without asking; check it with "
+    over = _over_thresholds(est)
+    if over:
+        raise ParameterError("study", str(path), f"is estimated to need {' and '.join(over)}, with "
+                             f"{p['grid_designs']} grid designs; check it with "
                              "`truckride study check`, then rerun with --yes")
 
 
@@ -340,7 +352,7 @@ def cmd_study_run(args) -> int:
 
 
 def cmd_study_check(args) -> int:
-    from truckride.study.runner import CONFIRM_ABOVE_S, TYPICAL_IPOPT_ITERATIONS
+    from truckride.study.runner import TYPICAL_IPOPT_ITERATIONS
     cfg, p, est, rates = _check_study(args.file, args.quick)
     name = cfg.get("study", {}).get("name", "study")
     print(f"{args.file}: valid study {name!r}{' (quick settings)' if args.quick else ''}")
@@ -353,14 +365,16 @@ def cmd_study_check(args) -> int:
     print(f"  NLP: {p['nlp_starts']} IPOPT start(s), max_iter {p['nlp']['max_iter']}")
     print(f"  Pareto: {p['pareto_fronts']} front(s), {p['pareto_solves']} IPOPT solves")
     it = rates["s_per_iteration"]
-    print(f"measured here: {rates['s_per_design'] * 1e3:.2f} ms per design evaluation"
-          + (f", {it * 1e3:.0f} ms per IPOPT iteration" if it else ""))
+    print(f"measured here: {rates['s_per_design'] * 1e3:.2f} ms per design evaluation "
+          f"(+ {rates['s_per_batch'] * 1e3:.0f} ms per batch)"
+          + (f", {it * 1e3:.1f} ms per IPOPT iteration (+ {rates['s_per_solve'] * 1e3:.0f} ms per solve)" if it else ""))
     print(f"estimated run time: {_fmt_s(est['total_s'])} (grid {_fmt_s(est['grid_s'])}, NLP {_fmt_s(est['nlp_s'])}, "
           f"Pareto {_fmt_s(est['pareto_s'])}; IPOPT solves taken at min(max_iter, "
           f"{TYPICAL_IPOPT_ITERATIONS}) iterations)")
-    print(f"grid chunks on disk: about {est['grid_bytes'] / 1e6:.1f} MB")
-    if est["total_s"] > CONFIRM_ABOVE_S:
-        print(f"note: over {_fmt_s(CONFIRM_ABOVE_S)}: `truckride study run` will ask for --yes")
+    print(f"grid files on disk (chunks and table): about {est['grid_bytes'] / 1e6:.1f} MB")
+    over = _over_thresholds(est)
+    if over:
+        print(f"note: {' and '.join(over)}: `truckride study run` will ask for --yes")
     return 0
 
 

@@ -17,8 +17,9 @@ All paths relative to the results folder; every file is optional.
     (``grid``, ``nlp``, ``pareto``) with ``status`` (``"done"`` or ``"skipped"``),
     ``wall_time_s`` and stage facts; ``fronts``: per other quantity, ``knee`` and
     ``baseline_position`` (``BaselinePosition.to_dict()``); ``wall_time_s``.
-``grid/table.csv``
-    One row per grid design: variables and metric columns.
+``grid/table.csv`` or ``grid/table.npz``
+    One row per grid design: variables and metric columns (``.npz`` for grids of over
+    ``truckride.search.grid.CSV_MAX_DESIGNS`` designs; ``truckride.search.tablefile``).
 ``nlp/history.csv``
     One row per NLP start (``NLPResult.history``): ``start``, ``origin``,
     ``start_objective``, ``objective``, ``feasible``, ``status``, ``iterations``, ...
@@ -52,6 +53,7 @@ Output: ``report.html``, ``report.md`` and ``figures/*.png`` in the results fold
 from __future__ import annotations
 
 import json
+import zipfile
 from pathlib import Path
 from typing import Any
 
@@ -59,6 +61,7 @@ import numpy as np
 import pandas as pd
 
 from truckride.problem.margins import BINDING_TOL
+from truckride.search.tablefile import read_table, table_path
 def read_json(path: Path):
     try:
         return json.loads(path.read_text())
@@ -70,6 +73,18 @@ def read_csv(path: Path) -> pd.DataFrame | None:
     try:
         df = pd.read_csv(path)
     except (OSError, ValueError, pd.errors.EmptyDataError):
+        return None
+    return df if len(df) else None
+
+
+def read_grid_table(grid_dir: Path) -> pd.DataFrame | None:
+    """The grid's table, from ``table.csv`` or ``table.npz``; None if absent or unreadable."""
+    path = table_path(grid_dir)
+    if path is None or path.suffix != ".npz":
+        return read_csv(grid_dir / "table.csv")
+    try:
+        df = read_table(path)
+    except (OSError, ValueError, KeyError, zipfile.BadZipFile):
         return None
     return df if len(df) else None
 
@@ -86,7 +101,7 @@ def load_results(results_dir: str | Path) -> dict[str, Any]:
     return {
         "dir": d,
         "study": read_json(d / "study.json") or {},
-        "grid": read_csv(d / "grid" / "table.csv"),
+        "grid": read_grid_table(d / "grid"),
         "nlp_history": read_csv(d / "nlp" / "history.csv"),
         "nlp_result": read_json(d / "nlp" / "best.json"),
         "fronts": fronts,

@@ -22,9 +22,7 @@ from truckride.problem.design import DesignProblem
 from __future__ import annotations
 
 import dataclasses
-import csv
 import hashlib
-import io
 import itertools
 import json
 import math
@@ -43,6 +41,9 @@ from truckride.search.candidate import Candidate, best_row
 from truckride.problem.design import DesignProblem
 from truckride.errors import ParameterError, TruckrideError, unknown_name_error
 from truckride.search.nondominated import non_dominated
+# read_table is part of this module's interface: a grid's table is read back with it.
+from truckride.search.tablefile import (chunk_text, csv_text, frame_bytes, frame_from_bytes, read_table,  # noqa: F401
+                                       write_table_csv)
 from truckride.provenance import write_json, write_provenance
 from truckride.runlock import loky_config, to_csv_atomic, write_text_atomic
 
@@ -238,66 +239,9 @@ def chunk_bytes(problem, start: int, X: np.ndarray, varied=None, csv_rows: bool 
     return start, frame_bytes(df, csv_text(df, header=False) if csv_rows else None)
 
 
-def csv_text(table: pd.DataFrame, header: bool = True) -> str:
-    """A table as CSV text, every float as its shortest round-trip repr (exact on reading).
-
-    The csv module formats Python floats with repr in C, several times faster than pandas'
-    per-value ``float_format``.
-    """
-    buf = io.StringIO()
-    w = csv.writer(buf, lineterminator="\n")
-    if header:
-        w.writerow(table.columns)
-    w.writerows(zip(*[table[c].tolist() for c in table.columns]))
-    return buf.getvalue()
-
-
-def frame_bytes(df: pd.DataFrame, text: str | None = None) -> bytes:
-    """A table as an uncompressed ``.npz`` (no pickles), with its CSV rows ``text`` if given
-    (see :func:`chunk_text`).
-
-    The float64 columns go into one 2-D array (``floats``, a row per column): a file of a few
-    arrays reads and writes in a memory copy, where an array per column costs a header each
-    (about 0.5 ms per array to parse). Other columns are stored one by one, text as unicode.
-    """
-    columns = list(df.columns)
-    floats = [c for c in columns if df[c].dtype == np.float64]
-    arrays = {"columns": np.array(columns, dtype=str), "float_columns": np.array(floats, dtype=str),
-              "floats": np.ascontiguousarray(df[floats].to_numpy(dtype=np.float64).T)}
-    if text is not None:
-        arrays["csv"] = np.frombuffer(text.encode(), dtype=np.uint8)
-    for j, col in enumerate(columns):
-        if col in floats:
-            continue
-        values = df[col].to_numpy()
-        if values.dtype.kind not in "fiub":
-            values = values.astype(str)
-        arrays[f"c{j}"] = values
-    buf = io.BytesIO()
-    np.savez(buf, **arrays)
-    return buf.getvalue()
-
-
-def chunk_text(data: bytes) -> str | None:
-    """The CSV rows stored in a chunk's bytes by :func:`chunk_bytes`, or None."""
-    with np.load(io.BytesIO(data), allow_pickle=False) as z:
-        return z["csv"].tobytes().decode() if "csv" in z.files else None
-
-
-def frame_from_bytes(data: bytes) -> pd.DataFrame:
-    """Inverse of :func:`frame_bytes`."""
-    with np.load(io.BytesIO(data), allow_pickle=False) as z:
-        columns = z["columns"].tolist()
-        floats = z["float_columns"].tolist()
-        df = pd.DataFrame(z["floats"].T, columns=floats)
-        for j, col in enumerate(columns):
-            if col not in df.columns:
-                values = z[f"c{j}"]
-                df[col] = values.astype(object) if values.dtype.kind == "U" else values
-    return df[columns] if list(df.columns) != columns else df
-
-
-def _table_format(fmt: str, n_designs: int) -> str:
+def saved_table_format(fmt: str, n_designs: int) -> str:
+    """The format, ``"csv"`` or ``"npz"``, a table of ``n_designs`` is saved in under
+    ``run_grid(table_format=fmt)``."""
     if fmt == "auto":
         return "csv" if n_designs <= CSV_MAX_DESIGNS else "npz"
     return fmt
@@ -313,32 +257,6 @@ def _write_bytes_atomic(data: bytes, path: Path) -> None:
     tmp = path.with_name(path.name + ".tmp")
     tmp.write_bytes(data)
     os.replace(tmp, path)
-
-
-def read_table(path) -> pd.DataFrame:
-    """Read a table written by this module (``table.csv`` or ``table.npz``), metrics and
-    variables as float64."""
-    path = Path(path)
-    if path.suffix == ".npz":
-        return frame_from_bytes(path.read_bytes())
-    return _canonical(pd.read_csv(path))
-
-
-def write_table_csv(table: pd.DataFrame, path) -> None:
-    """Write :func:`csv_text` of a table through a temporary file, so never truncated."""
-    path = Path(path)
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(csv_text(table))
-    os.replace(tmp, path)
-
-
-def _canonical(df: pd.DataFrame) -> pd.DataFrame:
-    # %.17g writes an integral float such as 8000.0 as "8000"; converting integer columns
-    # (other than design) back keeps the dtypes independent of the values.
-    for col in df.columns:
-        if col != "design" and pd.api.types.is_integer_dtype(df[col]):
-            df[col] = df[col].astype(float)
-    return df
 
 
 def _table_fingerprint(table: pd.DataFrame) -> tuple:
@@ -544,7 +462,7 @@ def run_grid(problem: DesignProblem, out_dir, method: str = "full", levels=None,
     t1 = time.perf_counter()
     try:
         backend, workers = _execute(SharedProblem(problem), todo, n_workers, client, on_done,
-                                    csv_rows=_table_format(table_format, n) == "csv")
+                                    csv_rows=saved_table_format(table_format, n) == "csv")
     finally:
         bar.close()
     t2 = time.perf_counter()
@@ -711,7 +629,7 @@ class GridResult:
         ``out_dir``; returns the folder. :func:`read_table` reads either table."""
         out = Path(out_dir)
         out.mkdir(parents=True, exist_ok=True)
-        if _table_format(self.table_format, self.n_designs) == "csv":
+        if saved_table_format(self.table_format, self.n_designs) == "csv":
             if not self._table_from_chunks(out / "table.csv"):
                 write_table_csv(self.table, out / "table.csv")
         else:

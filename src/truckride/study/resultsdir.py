@@ -14,6 +14,7 @@ import pandas as pd
 
 from truckride.errors import ParameterError
 from truckride.runlock import RunLock, write_text_atomic
+from truckride.search.tablefile import npz_table_rows, table_path
 
 INPUTS_FILE = "report_inputs.json"
 
@@ -74,7 +75,17 @@ def check_results(results_dir: str | Path) -> dict:
     done = sorted(k for k, v in stages.items() if isinstance(v, dict) and v.get("status") == "done")
     rows: dict[str, int] = {}
     if "grid" in done:
-        rows["grid/table.csv"] = _rows(d / "grid" / "table.csv", stages["grid"].get("n_designs"))
+        # A grid of over CSV_MAX_DESIGNS designs saves its table as table.npz.
+        table = table_path(d / "grid") or d / "grid" / "table.csv"
+        expected = stages["grid"].get("n_designs")
+        if table.suffix == ".npz":
+            n = npz_table_rows(table)
+            if expected is not None and n != expected:
+                raise ParameterError("results file", str(table),
+                                     f"is truncated or stale: {n} rows where study.json records {expected}")
+            rows[f"grid/{table.name}"] = n
+        else:
+            rows["grid/table.csv"] = _rows(table, expected)
     if "nlp" in done:
         rows["nlp/history.csv"] = _rows(d / "nlp" / "history.csv", stages["nlp"].get("n_starts"))
         _json(d / "nlp" / "best.json")

@@ -24,6 +24,7 @@ from __future__ import annotations
 import copy
 import hashlib
 import json
+import math
 import os
 import shutil
 import time
@@ -651,9 +652,21 @@ TYPICAL_IPOPT_ITERATIONS = 30
 #: Starts of the far-end solve of each front (the chosen design, the baseline, the grid's best).
 FAR_END_STARTS = 3
 #: ``truckride study run`` asks for ``--yes`` above this estimated run time, s: a quarter of an
-#: hour is longer than any committed study takes (the default study about 25 s) and far shorter
-#: than a runaway default grid (3^12 designs, about 45 min on one core here).
+#: hour is longer than any committed study takes (the default study about 25 s), so a run
+#: that long is one the user should have planned (``truckride study check`` says how long).
 CONFIRM_ABOVE_S = 900.0
+#: ... or above this much written to disk (grid chunks and table), bytes: the committed studies
+#: write under 10 MB; the default 12-variable grid at 3 levels (531441 designs) writes over
+#: 2 GB, which is a full disk on many laptops and CI machines, and is not a thing to do unasked.
+CONFIRM_ABOVE_BYTES = 1e9
+#: Batch sizes ``measure_rates`` times to separate a batch's fixed cost from its per-design
+#: cost: the grid evaluates chunks of thousands of designs, where the fixed cost (about 20 ms
+#: here: building the batch, the frame) is spread thin, so timing a small batch alone would
+#: overstate a grid's time about tenfold.
+RATE_BATCHES = (8, 256)
+#: ``max_iter`` of the two IPOPT solves (from the baseline) that ``measure_rates`` times, to
+#: separate a solve's set-up from its iterations in the same way.
+SOLVE_ITERATIONS = (2, 12)
 
 
 def _workers(n_jobs: int) -> int:
@@ -686,37 +699,68 @@ def plan(cfg: dict, problem: DesignProblem) -> dict:
 
 
 def measure_rates(problem: DesignProblem, nlp: bool = True) -> dict:
-    """Seconds per design evaluation (all scenarios) and per IPOPT iteration, measured here.
+    """Seconds per batch and per design (all scenarios), bytes per design, and seconds per IPOPT
+    iteration, measured here.
 
-    The evaluation rate is the mean over 8 designs after one warm-up; the iteration cost is a
-    5-iteration solve from the baseline after a warm-up solve, over 5 (a little high: it
-    includes the solve's set-up).
+    A batch of n designs is modelled as ``s_per_batch + n * s_per_design``, fitted to one timed
+    batch of each size in ``RATE_BATCHES`` after a warm-up; the iteration cost is a
+    IPOPT solve is modelled likewise as ``s_per_solve + iterations * s_per_iteration``, fitted
+    to two solves from the baseline (``SOLVE_ITERATIONS``), each after a warm-up solve (a
+    solver is built once per ``max_iter``).
     """
+    from truckride.search.grid import csv_text, frame_bytes
     x0 = problem.baseline()
-    X = x0 * np.linspace(0.9, 1.1, 8)[:, None]
-    X = np.clip(X, problem.lower, problem.upper)
-    problem.evaluate_batch(X[:1])
-    t0 = time.perf_counter()
-    table = problem.evaluate_batch(X)
-    per_design = (time.perf_counter() - t0) / len(X)
-    out = {"s_per_design": per_design, "bytes_per_design": len(table.to_csv(index=False)) / len(X),
-           "s_per_iteration": None}
+    problem.evaluate_batch(x0[None, :])
+    times = {}
+    for n in RATE_BATCHES:
+        X = np.clip(x0 * np.linspace(0.9, 1.1, n)[:, None], problem.lower, problem.upper)
+        t0 = time.perf_counter()
+        table = problem.evaluate_batch(X)
+        times[n] = time.perf_counter() - t0
+    (n1, t1), (n2, t2) = sorted(times.items())
+    per_design = max((t2 - t1) / (n2 - n1), 1e-9)
+    out = {"s_per_design": per_design, "s_per_batch": max(t1 - n1 * per_design, 0.0),
+           "npz_bytes_per_design": len(frame_bytes(table)) / len(table),
+           "csv_bytes_per_design": len(csv_text(table)) / len(table),
+           "s_per_iteration": None, "s_per_solve": 0.0}
     if nlp and problem.element_rates_only:
         from truckride.search.nlp import optimise
-        optimise(problem, n_starts=1, max_iter=1)  # builds and caches the NLP
-        t1 = time.perf_counter()
-        optimise(problem, n_starts=1, max_iter=5)
-        out["s_per_iteration"] = max(time.perf_counter() - t1, 1e-3) / 5
+        for max_iter in SOLVE_ITERATIONS:
+            optimise(problem, n_starts=1, max_iter=max_iter)  # builds and caches each solver
+        solves = []
+        for max_iter in SOLVE_ITERATIONS:
+            t0 = time.perf_counter()
+            r = optimise(problem, n_starts=1, max_iter=max_iter)
+            solves.append((max(int(r.iterations), 1), time.perf_counter() - t0))
+        (i1, t1), (i2, t2) = solves
+        # A solve that converged before the larger max_iter still gives two points, unless the
+        # counts coincide; then the whole first solve is taken as iterations (an upper bound).
+        per_it = (t2 - t1) / (i2 - i1) if i2 > i1 else t1 / i1
+        out["s_per_iteration"] = max(per_it, 1e-5)
+        out["s_per_solve"] = max(t1 - i1 * out["s_per_iteration"], 0.0)
     return out
 
 
 def estimate(p: dict, rates: dict) -> dict:
-    """Estimated seconds per stage and in all, from :func:`plan` and :func:`measure_rates`."""
+    """Estimated seconds per stage and in all, and bytes written, from :func:`plan` and
+    :func:`measure_rates`.
+
+    The grid costs its chunks' fixed costs plus its designs' (``run_grid``'s default chunk
+    size), shared by its workers. It writes every design twice: once in a chunk (``.npz``, with
+    the CSV rows too when the table is saved as CSV) and once in the table.
+    """
+    from truckride.search.grid import default_chunk_size, saved_table_format
     g, n, par = p["grid"], p["nlp"], p["pareto"]
-    grid_s = p["grid_designs"] * rates["s_per_design"] / _workers(g["n_jobs"])
-    it = rates["s_per_iteration"] or 0.0
-    nlp_s = p["nlp_starts"] * min(n["max_iter"], TYPICAL_IPOPT_ITERATIONS) * it / _workers(
+    n_grid = p["grid_designs"]
+    n_chunks = math.ceil(n_grid / default_chunk_size(n_grid, p["scenarios"])) if n_grid else 0
+    grid_s = (n_chunks * rates["s_per_batch"] + n_grid * rates["s_per_design"]) / _workers(g["n_jobs"])
+    it, solve = rates["s_per_iteration"] or 0.0, rates.get("s_per_solve", 0.0) if rates["s_per_iteration"] else 0.0
+    nlp_s = p["nlp_starts"] * (solve + min(n["max_iter"], TYPICAL_IPOPT_ITERATIONS) * it) / _workers(
         min(n["n_jobs"], max(p["nlp_starts"], 1)))
-    par_s = p["pareto_solves"] * min(par["max_iter"], TYPICAL_IPOPT_ITERATIONS) * it / _workers(par["n_jobs"])
+    par_s = p["pareto_solves"] * (solve + min(par["max_iter"], TYPICAL_IPOPT_ITERATIONS) * it) / _workers(
+        par["n_jobs"])
+    npz, csv = rates["npz_bytes_per_design"], rates["csv_bytes_per_design"]
+    as_csv = n_grid > 0 and saved_table_format("auto", n_grid) == "csv"
+    per_design = npz + 2 * csv if as_csv else 2 * npz
     return {"grid_s": grid_s, "nlp_s": nlp_s, "pareto_s": par_s, "total_s": grid_s + nlp_s + par_s,
-            "grid_bytes": p["grid_designs"] * rates["bytes_per_design"]}
+            "grid_bytes": n_grid * per_design}

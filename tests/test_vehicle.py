@@ -102,3 +102,13 @@ def test_toml_errors(ref, tmp_path):
     data["axle"] = data["axle"][:3]          # the trailer's axles gone: a unit without an axle
     with pytest.raises(ParameterError, match="number of trailer axles = 0: a trailer takes 1 to 4"):
         Vehicle.from_dict(data)
+
+
+def test_values_reads_many_parameters_as_get_reads_one():
+    """``values`` (one pass) gives what ``get`` gives name by name, in the order asked, and
+    names an unknown parameter like ``get``."""
+    ref = Vehicle.reference()
+    names = ref.parameter_names()[::-7]
+    assert ref.values(names) == [ref.get(n) for n in names]
+    with pytest.raises(ParameterError, match="seat.stifness"):
+        ref.values(["seat.stiffness", "seat.stifness"])

@@ -396,6 +396,15 @@ class Vehicle:
             raise unknown_name_error("parameter", name, params)
         return params[name]
 
+    def values(self, names) -> list[float]:
+        """Values of the parameters with dotted ``names``, in that order (one pass over the
+        parameters, where ``get`` makes one per name)."""
+        params = dict(_iter_params(self))
+        for name in names:
+            if name not in params:
+                raise unknown_name_error("parameter", name, params)
+        return [params[name] for name in names]
+
     def replace(self, changes: dict[str, float]) -> Vehicle:
         """A copy with parameters changed by dotted name, validated like any vehicle.
 

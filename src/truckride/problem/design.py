@@ -475,7 +475,7 @@ class DesignProblem:
 
     def baseline(self) -> np.ndarray:
         """The first load case's current values of the variables."""
-        return np.array([self.base_vehicle.get(n) for n in self.names])
+        return np.array(self.base_vehicle.values(self.names), dtype=float)
 
     def as_array(self, design) -> np.ndarray:
         """A design (dict by name, or sequence in variable order) as a float array."""

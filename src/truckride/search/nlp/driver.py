@@ -363,16 +363,20 @@ def optimise(problem: DesignProblem, n_starts: int = 8, starts=None, seed: int =
     # Re-evaluate every start and end point with the NumPy evaluator.
     X1 = np.column_stack([v.from_unit(np.clip(np.array([r["u"][j] for r in runs]), 0.0, 1.0))
                           for j, v in enumerate(problem.variables)])
-    ev1 = problem.evaluate_batch(X1, upper_bounds=upper_bounds)
-    history = _history(problem, runs, origin, X0, X1, problem.evaluate_batch(X0, upper_bounds=upper_bounds), ev1)
+    # One batch for the end points, the start points and the baseline: each batch pays a
+    # fixed cost (statics, frames) of the order of a whole IPOPT start's post-processing.
+    n = len(runs)
+    ev = problem.evaluate_batch(np.vstack([X1, X0, problem.baseline()[None]]), upper_bounds=upper_bounds)
+    ev1, ev0 = ev.iloc[:n].reset_index(drop=True), ev.iloc[n:2 * n].reset_index(drop=True)
+    history = _history(problem, runs, origin, X0, X1, ev0, ev1)
     best = best_index(history["objective"], history["min_margin"], history["feasible"],
                       eligible=~history["failed"], preferred=history["converged"])
     br = history.loc[best]
     candidates = [Candidate(dict(zip(problem.names, X1[i])), ev1.iloc[i].to_dict(), SOURCE)
                   for i in range(len(runs))]
-    sensitivity = limit_sensitivity(problem, runs[best], X1[best], upper_bounds) \
+    sensitivity = limit_sensitivity(problem, runs[best], X1[best], upper_bounds, metrics=ev1.iloc[best]) \
         if runs[best].get("lam_g") is not None else pd.DataFrame()
-    baseline_obj = float(problem.evaluate(problem.baseline())["objective"])
+    baseline_obj = float(ev["objective"].iloc[-1])
     success = bool(br["feasible"] and br["converged"] and not br["failed"])
     message = _message(history, best, baseline_obj, max_iter)
     vehicle = problem.vehicle(candidates[best].x)
@@ -452,7 +456,8 @@ def _history(problem: DesignProblem, runs: list, origin: list, X0, X1, ev0: pd.D
     return pd.DataFrame(rows)
 
 
-def limit_sensitivity(problem: DesignProblem, run: dict, x: np.ndarray, upper_bounds=None) -> pd.DataFrame:
+def limit_sensitivity(problem: DesignProblem, run: dict, x: np.ndarray, upper_bounds=None,
+                      metrics: pd.Series | None = None) -> pd.DataFrame:
     """Shadow prices of the active limits: the change of the optimal objective per unit change
     of each limit, from IPOPT's multipliers (the envelope theorem; Nocedal and Wright, Numerical
     Optimization, 2nd ed., sec. 12.8).
@@ -463,6 +468,12 @@ def limit_sensitivity(problem: DesignProblem, run: dict, x: np.ndarray, upper_bo
     the setting of lam_g_i sense_i / scale_i. For an active variable bound b of x = x(u) (u on
     [0, 1]), dJ*/db = -lam_x / (dx/du). Quoted per the entry's step (mm, 100 kg, 0.1 degree;
     1 % of a variable bound).
+
+    Parameters
+    ----------
+    metrics : pandas.Series, optional
+        ``problem.evaluate_batch``'s row of ``x`` (with ``upper_bounds``), if already at hand;
+        evaluated here otherwise.
 
     Returns
     -------
@@ -476,7 +487,7 @@ def limit_sensitivity(problem: DesignProblem, run: dict, x: np.ndarray, upper_bo
     catalogue = problem.catalogue(upper_bounds)
     lam_g = np.asarray(run["lam_g"], dtype=float)
     u = np.asarray(run["u"], dtype=float)
-    margins = problem.evaluate_batch(x[None], upper_bounds=upper_bounds).iloc[0]
+    margins = problem.evaluate_batch(x[None], upper_bounds=upper_bounds).iloc[0] if metrics is None else metrics
     rows: dict[str, dict] = {}
     for i, entry in enumerate(catalogue):
         margin = float(margins[f"scenario_margin.{entry.label}"] if entry.scenario is not None

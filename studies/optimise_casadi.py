@@ -44,12 +44,12 @@ from pathlib import Path  # noqa: E402
 import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 
-from truckride.physics import iso2631  # noqa: E402
 from truckride.problem.design import DesignProblem, default_variables  # noqa: E402
 from truckride.problem.margins import BINDING_TOL, is_binding, is_feasible  # noqa: E402
 from truckride.search.nlp import optimise  # noqa: E402
 from truckride.provenance import write_provenance  # noqa: E402
 from truckride.report import markdown_table  # noqa: E402
+from truckride.report.contract import comfort_at  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 QUICK_VARIABLES = ("seat.stiffness", "seat.damping", "fifth_wheel.damping")
@@ -311,8 +311,9 @@ def main(argv=None) -> dict:
     aw = pd.DataFrame({"location": locs, "baseline_aw_ms2": [base[f"aw.{c}"] for c in locs],
                        "optimum_aw_ms2": [opt[f"aw.{c}"] for c in locs]})
     aw["change_pct"] = 100 * (aw["optimum_aw_ms2"] / aw["baseline_aw_ms2"] - 1)
-    aw["baseline_comfort"] = [iso2631.comfort_label(a) for a in aw["baseline_aw_ms2"]]
-    aw["optimum_comfort"] = [iso2631.comfort_label(a) for a in aw["optimum_aw_ms2"]]
+    # Comfort labels only where someone sits (ISO 2631-1 clause 5.3, Annex C.2.3).
+    aw["baseline_comfort"] = [comfort_at(loc, a) for loc, a in zip(locs, aw["baseline_aw_ms2"])]
+    aw["optimum_comfort"] = [comfort_at(loc, a) for loc, a in zip(locs, aw["optimum_aw_ms2"])]
     aw.to_csv(out / "aw.csv", index=False)
     mnames = sorted(k[7:] for k in base if k.startswith("margin."))
     margins = pd.DataFrame({"constraint": mnames, "baseline": [base[f"margin.{n}"] for n in mnames],
@@ -391,6 +392,9 @@ def main(argv=None) -> dict:
         markdown_table(params),
         "",
         "## Weighted RMS acceleration a_w (scenario-weighted) and ISO 2631-1 Annex C comfort",
+        "",
+        "Comfort labels apply where a person sits, the seat (ISO 2631-1 clause 5.3); elsewhere "
+        "a_w is a figure to compare designs by.",
         "",
         markdown_table(aw),
         "",

@@ -18,7 +18,7 @@ from pathlib import Path
 import pandas as pd
 
 from truckride.problem.design import DesignProblem, default_variables
-from truckride.physics.iso2631 import comfort_label
+from truckride.report.contract import comfort_at
 from truckride.problem.limits import axle_load_margins, limit_set
 from truckride.physics.model import RideModel
 from truckride.search.nlp import optimise
@@ -72,8 +72,8 @@ def main(argv: list[str] | None = None) -> int:
     rows = []
     for loc in ("seat", "cab", "trailer", "component-1", "component-2"):
         rows.append({"location": loc, "baseline_aw": baseline[f"aw.{loc}"], "optimum_aw": best[f"aw.{loc}"],
-                     "baseline_comfort": comfort_label(baseline[f"aw.{loc}"]),
-                     "optimum_comfort": comfort_label(best[f"aw.{loc}"])})
+                     "baseline_comfort": comfort_at(loc, baseline[f"aw.{loc}"]),
+                     "optimum_comfort": comfort_at(loc, best[f"aw.{loc}"])})
     comfort = pd.DataFrame(rows)
     comfort.to_csv(out / "comfort.csv", index=False)
     write_json(out / "placement.json", {"status": placed.status, "message": placed.message,
@@ -106,7 +106,9 @@ def main(argv: list[str] | None = None) -> int:
               f"Objective (seat a_w, scenario-weighted): {baseline['objective']:.4f} -> {result.best.objective:.4f} m/s^2 "
               f"({100 * (result.best.objective / baseline['objective'] - 1):+.1f} %); IPOPT status {result.status}; "
               f"binding: {', '.join(result.binding) or 'none'}.", "",
-              "| location | baseline a_w (m/s^2) | optimum a_w (m/s^2) | baseline | optimum |",
+              "Comfort (ISO 2631-1 Annex C.2.3) is labelled where a person sits, the seat (clause 5.3); "
+              "elsewhere a_w is a figure to compare designs by.", "",
+              "| location | baseline a_w (m/s^2) | optimum a_w (m/s^2) | baseline comfort | optimum comfort |",
               "|---|---|---|---|---|"]
     for r in comfort.itertuples():
         lines.append(f"| {r.location} | {r.baseline_aw:.4f} | {r.optimum_aw:.4f} | {r.baseline_comfort} | "

@@ -25,7 +25,12 @@ def test_quick_study_writes_comparison(tmp_path):
     assert nlp_obj <= comp.loc[comp["method"] == "grid", "objective_ms2"].iloc[0]
     assert nlp_obj < summary["baseline_objective"]
     aw = pd.read_csv(tmp_path / "aw.csv")
-    assert "seat" in set(aw["location"]) and aw["optimum_comfort"].notna().all()
+    # ISO 2631-1 comfort labels only where someone sits: the seat, not the engine or the payload.
+    from truckride.physics.iso2631 import comfort_label
+    from truckride.report.contract import NO_OCCUPANT
+    aw = aw.set_index("location")
+    assert aw.loc["seat", "optimum_comfort"] == comfort_label(aw.loc["seat", "optimum_aw_ms2"])
+    assert (aw.drop(index="seat")["optimum_comfort"] == NO_OCCUPANT).all() and len(aw) > 1
     text = (tmp_path / "comparison.md").read_text()
     assert "differential evolution" in text and "Target" in text and "Binding at the optimum" in text
     # The best design of every method is saved and re-evaluates to the reported objective.

@@ -20,3 +20,8 @@ def test_placement_then_ride_quick(tmp_path):
     assert best["objective"] <= best["baseline_objective"] + 1e-12
     assert min(best["margins"].values()) > -1e-6          # feasible when re-evaluated by NumPy
     assert "Step 2" in (tmp_path / "summary.md").read_text()
+    comfort = pd.read_csv(tmp_path / "comfort.csv").set_index("location")
+    # Comfort is labelled only at the seat (ISO 2631-1 clause 5.3): the payload carries nobody.
+    from truckride.report.contract import NO_OCCUPANT
+    assert comfort.loc["seat", "optimum_comfort"] != NO_OCCUPANT
+    assert (comfort.loc[["cab", "trailer", "component-1", "component-2"], "optimum_comfort"] == NO_OCCUPANT).all()

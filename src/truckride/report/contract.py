@@ -60,6 +60,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from truckride.physics.iso2631 import comfort_label
 from truckride.problem.margins import BINDING_TOL
 from truckride.search.tablefile import read_table, table_path
 def read_json(path: Path):
@@ -124,6 +125,14 @@ def design_of(data, which: str) -> tuple[dict, dict]:
 #: 5.3). Engine, frames and payload components carry nobody: they get their Wk-weighted a_w as
 #: a figure to compare designs by, with no comfort label.
 OCCUPIED_LOCATIONS = ("seat",)
+#: What a comfort column holds for a location nobody occupies.
+NO_OCCUPANT = "– (no occupant)"
+
+
+def comfort_at(location: str, a_w: float) -> str:
+    """ISO 2631-1 Annex C.2.3 comfort label(s) of ``a_w`` at an occupied location
+    (``OCCUPIED_LOCATIONS``), ``NO_OCCUPANT`` elsewhere."""
+    return comfort_label(a_w) if location in OCCUPIED_LOCATIONS else NO_OCCUPANT
 
 
 def locations(metrics: dict) -> list[str]:

@@ -100,7 +100,7 @@ def test_run_messages():
     assert m.startswith("IPOPT converged from 2 of 3 starts, 2 feasible; best objective 0.28 m/s^2 "
                         "(baseline 0.35, -20.0 %) from start 1 (lhs), status Solve_Succeeded, "
                         "closest constraint fifth wheel stroke (margin 0)")
-    assert m.endswith("; 1 of 3 starts were infeasible. Statuses: Solve_Succeeded x2, Infeasible_Problem_Detected x1.")
+    assert m.endswith("; 1 of 3 start points broke a limit before IPOPT began. Statuses: Solve_Succeeded x2, Infeasible_Problem_Detected x1.")
     h = _history(converged=[False] * 3, status=["Maximum_Iterations_Exceeded"] * 3, start_feasible=[True] * 3)
     m = _message(h, 0, 0.30, 50)
     assert m.startswith("IPOPT stopped at max_iter=50 before converging (no start converged); the best "

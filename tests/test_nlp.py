@@ -330,7 +330,7 @@ def test_infeasible_start_reaches_a_feasible_design(seat_problem):
     row = res.history.iloc[0]
     assert not row["start_feasible"] and row["feasible"]
     assert res.success and res.status in CONVERGED
-    assert "1 of 1 starts were infeasible" in res.message
+    assert "1 of 1 start points broke a limit before IPOPT began" in res.message
 
 
 def test_empty_feasible_set_is_reported(seat_problem):

@@ -532,7 +532,7 @@ def _message(history: pd.DataFrame, best: int, baseline_obj: float, max_iter: in
     n_conv = int(history["converged"].sum())
     n_feas = int(history["feasible"].sum())
     n_bad_start = int((~history["start_feasible"]).sum())
-    starts = f"; {n_bad_start} of {n} starts were infeasible" if n_bad_start else ""
+    starts = f"; {n_bad_start} of {n} start points broke a limit before IPOPT began" if n_bad_start else ""
     if br["failed"]:
         status = str(br["status"])
         text = (status if status.startswith("solver failed") else f"solver failed: IPOPT returned {status}")

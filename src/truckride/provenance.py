@@ -6,6 +6,7 @@ and the settings that produced it.
 from __future__ import annotations
 
 import datetime as _dt
+import functools
 import json
 import platform
 import subprocess
@@ -21,13 +22,20 @@ PACKAGES = ("truckride", "numpy", "scipy", "pandas", "joblib", "cvxpy", "casadi"
 
 def package_versions() -> dict[str, str | None]:
     """Installed version of each package in ``PACKAGES`` (None where absent)."""
-    out: dict[str, str | None] = {}
+    return dict(_package_versions())
+
+
+@functools.cache
+def _package_versions() -> tuple[tuple[str, str | None], ...]:
+    # Read once per process: parsing the distributions' metadata takes about 70 ms, which every
+    # saved grid, NLP and report would pay, and a process does not change its installed packages.
+    out = []
     for name in PACKAGES:
         try:
-            out[name] = metadata.version(name)
+            out.append((name, metadata.version(name)))
         except metadata.PackageNotFoundError:
-            out[name] = None
-    return out
+            out.append((name, None))
+    return tuple(out)
 
 
 def git_revision(path: str | Path | None = None) -> dict[str, Any]:

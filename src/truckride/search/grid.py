@@ -45,12 +45,9 @@ from truckride.search.nondominated import non_dominated
 from truckride.search.tablefile import (chunk_text, csv_text, frame_bytes, frame_from_bytes, read_table,  # noqa: F401
                                        write_table_csv)
 from truckride.provenance import write_json, write_provenance
-from truckride.runlock import loky_config, to_csv_atomic, write_text_atomic
+from truckride.runlock import loky_config, write_text_atomic
 
 METHODS = ("full", "oat")
-#: Float format of the small CSV files (non-dominated set); ``table.csv`` is written with
-#: Python's shortest round-trip repr instead, which also reads back bit for bit and is faster.
-FLOAT_FORMAT = "%.17g"
 #: Quantities the non-dominated set is taken over (all minimised).
 NON_DOMINATED_COLUMNS = ("objective", "fifth_wheel_stroke_rms", "coupling_height_change", "aw.components", "dlc_max")
 #: Designs x scenarios one core evaluates per second, about the compiled kernel's rate on a
@@ -634,7 +631,7 @@ class GridResult:
                 write_table_csv(self.table, out / "table.csv")
         else:
             _write_bytes_atomic(frame_bytes(self.table), out / "table.npz")
-        to_csv_atomic(self.non_dominated, out / "non_dominated.csv", index=False, float_format=FLOAT_FORMAT)
+        write_table_csv(self.non_dominated, out / "non_dominated.csv")
         write_text_atomic(out / "best.toml", self.best_toml())
         write_json(out / "best.json", {
             "design_index": int(self.best_row["design"]), "feasible": self.best.feasible,

@@ -38,14 +38,24 @@ def _package_versions() -> tuple[tuple[str, str | None], ...]:
     return tuple(out)
 
 
+#: Folders of the checkout whose changes do not make a revision "dirty": the results a run
+#: writes. A regeneration rewrites committed results before it records its provenance, so
+#: counting them would mark every regenerated folder dirty, whatever the code.
+OUTPUT_FOLDERS = ("results/",)
+
+
 def git_revision(path: str | Path | None = None) -> dict[str, Any]:
-    """Commit hash of the checkout holding ``path`` (default: this package) and whether it is dirty."""
+    """Commit hash of the checkout holding ``path`` (default: this package) and whether its
+    tracked files outside ``OUTPUT_FOLDERS`` differ from that commit (``dirty``)."""
     cwd = Path(path) if path is not None else Path(__file__).resolve().parent
     try:
         rev = subprocess.run(["git", "rev-parse", "HEAD"], cwd=cwd, capture_output=True, text=True,
                              timeout=10, check=True).stdout.strip()
-        dirty = bool(subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], cwd=cwd,
-                                    capture_output=True, text=True, timeout=10).stdout.strip())
+        # Porcelain paths are relative to the top of the checkout, whatever cwd is.
+        changed = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], cwd=cwd,
+                                 capture_output=True, text=True, timeout=10).stdout.splitlines()
+        paths = [line[3:].split(" -> ")[-1].strip('"') for line in changed if line.strip()]
+        dirty = any(not p.startswith(OUTPUT_FOLDERS) for p in paths)
         return {"commit": rev, "dirty": dirty}
     except (OSError, subprocess.SubprocessError):
         return {"commit": None, "dirty": None}

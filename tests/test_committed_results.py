@@ -167,3 +167,37 @@ def test_committed_folder_matches_what_the_code_writes(name, tmp_path):
             omitted |= _quick_omits(script)
     diffs = _differences(structure(RESULTS / name), structure(tmp_path), omitted)
     assert not diffs, f"results/{name} is stale (make results):\n  " + "\n  ".join(diffs)
+
+
+#: The mutation report's files (results/benchmarks/mutation.*), written by `make mutation`.
+MUTATION = "mutation."
+
+
+def _git_records(value):
+    """Every ``git`` entry ({"commit", "dirty"}) in a provenance record, at any depth."""
+    if isinstance(value, dict):
+        if isinstance(value.get("git"), dict):
+            yield value["git"]
+        for v in value.values():
+            yield from _git_records(v)
+    elif isinstance(value, list):
+        for v in value:
+            yield from _git_records(v)
+
+
+def test_committed_results_record_a_clean_revision():
+    """Committed results come from committed code: each folder's provenance names a commit and
+    no change to the code beside it (``truckride.provenance.git_revision``: results rewritten by
+    the run do not count). The mutation report is left out: ``make mutation`` writes it, in an
+    hour, not ``make results``."""
+    files = [p for p in RESULTS.rglob("*.json") if "_scratch" not in p.parts and not p.name.startswith(MUTATION)
+             and ("provenance" in p.name or p.parent.name == "benchmarks")]
+    assert len(files) >= 20, files
+    unclean = []
+    for path in files:
+        records = list(_git_records(json.loads(path.read_text())))
+        if path.name.endswith("provenance.json"):
+            assert records, f"{path.relative_to(ROOT)}: no git record"
+        unclean += [f"{path.relative_to(ROOT)}: {r}" for r in records
+                    if not re.fullmatch(r"[0-9a-f]{40}", str(r.get("commit"))) or r.get("dirty") is not False]
+    assert not unclean, "regenerate with `make results` from committed code:\n" + "\n".join(unclean)

@@ -391,14 +391,11 @@ class Vehicle:
 
     def get(self, name: str) -> float:
         """Value of the parameter with dotted ``name``."""
-        params = dict(_iter_params(self))
-        if name not in params:
-            raise unknown_name_error("parameter", name, params)
-        return params[name]
+        return self.values([name])[0]
 
     def values(self, names) -> list[float]:
-        """Values of the parameters with dotted ``names``, in that order (one pass over the
-        parameters, where ``get`` makes one per name)."""
+        """Values of the parameters with dotted ``names``, in that order, from one pass over
+        the parameters."""
         params = dict(_iter_params(self))
         for name in names:
             if name not in params:

@@ -42,10 +42,15 @@ def _rows(path: Path, expected: int | None = None) -> int:
     # Every table ends with a newline: a file cut mid-write (or mid-copy) does not.
     if not data.endswith(b"\n"):
         raise ParameterError("results file", str(path), "is truncated (its last line is incomplete)")
-    if expected is not None and len(df) != expected:
+    return _counted(path, len(df), expected)
+
+
+def _counted(path: Path, n: int, expected: int | None) -> int:
+    """``n``, the rows of a table, if study.json records that many (or nothing)."""
+    if expected is not None and n != expected:
         raise ParameterError("results file", str(path),
-                             f"is truncated or stale: {len(df)} rows where study.json records {expected}")
-    return int(len(df))
+                             f"is truncated or stale: {n} rows where study.json records {expected}")
+    return int(n)
 
 
 def check_results(results_dir: str | Path) -> dict:
@@ -78,14 +83,8 @@ def check_results(results_dir: str | Path) -> dict:
         # A grid of over CSV_MAX_DESIGNS designs saves its table as table.npz.
         table = table_path(d / "grid") or d / "grid" / "table.csv"
         expected = stages["grid"].get("n_designs")
-        if table.suffix == ".npz":
-            n = npz_table_rows(table)
-            if expected is not None and n != expected:
-                raise ParameterError("results file", str(table),
-                                     f"is truncated or stale: {n} rows where study.json records {expected}")
-            rows[f"grid/{table.name}"] = n
-        else:
-            rows["grid/table.csv"] = _rows(table, expected)
+        rows[f"grid/{table.name}"] = (_counted(table, npz_table_rows(table), expected) if table.suffix == ".npz"
+                                      else _rows(table, expected))
     if "nlp" in done:
         rows["nlp/history.csv"] = _rows(d / "nlp" / "history.csv", stages["nlp"].get("n_starts"))
         _json(d / "nlp" / "best.json")

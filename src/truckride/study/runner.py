@@ -703,12 +703,12 @@ def measure_rates(problem: DesignProblem, nlp: bool = True) -> dict:
     iteration, measured here.
 
     A batch of n designs is modelled as ``s_per_batch + n * s_per_design``, fitted to one timed
-    batch of each size in ``RATE_BATCHES`` after a warm-up; the iteration cost is a
-    IPOPT solve is modelled likewise as ``s_per_solve + iterations * s_per_iteration``, fitted
+    batch of each size in ``RATE_BATCHES`` after a warm-up. An IPOPT solve is modelled
+    likewise as ``s_per_solve + iterations * s_per_iteration``, fitted
     to two solves from the baseline (``SOLVE_ITERATIONS``), each after a warm-up solve (a
     solver is built once per ``max_iter``).
     """
-    from truckride.search.grid import csv_text, frame_bytes
+    from truckride.search.tablefile import csv_text, frame_bytes
     x0 = problem.baseline()
     problem.evaluate_batch(x0[None, :])
     times = {}
@@ -754,7 +754,7 @@ def estimate(p: dict, rates: dict) -> dict:
     n_grid = p["grid_designs"]
     n_chunks = math.ceil(n_grid / default_chunk_size(n_grid, p["scenarios"])) if n_grid else 0
     grid_s = (n_chunks * rates["s_per_batch"] + n_grid * rates["s_per_design"]) / _workers(g["n_jobs"])
-    it, solve = rates["s_per_iteration"] or 0.0, rates.get("s_per_solve", 0.0) if rates["s_per_iteration"] else 0.0
+    it, solve = rates["s_per_iteration"] or 0.0, rates["s_per_solve"]
     nlp_s = p["nlp_starts"] * (solve + min(n["max_iter"], TYPICAL_IPOPT_ITERATIONS) * it) / _workers(
         min(n["n_jobs"], max(p["nlp_starts"], 1)))
     par_s = p["pareto_solves"] * (solve + min(par["max_iter"], TYPICAL_IPOPT_ITERATIONS) * it) / _workers(

@@ -12,7 +12,10 @@ the default grid (200 frequencies), all 24 outputs:
 * ``ride``: the top-level ``truckride.ride`` including the model build;
 * ``evaluator`` / ``evaluator-numpy``: ``RideEvaluator.mean_squares`` for one design (Woodbury
   update, r = 6 design elements), compiled kernel and NumPy reference;
-* ``batch`` / ``batch-numpy``: the same for 1,000 designs in one call, time per design.
+* ``batch`` / ``batch-numpy``: the same for 1,000 designs in one call, time per design;
+* ``evaluator-loop`` / ``batch-loop``: the same with ``kernel="loop"`` (the scratch-array kernel
+  of ``truckride.physics.kernel``, against the default unrolled one);
+* ``batch-4``: 1,000 designs on four scenarios sharing two speeds, time per design-scenario.
 
 Every path is timed once per round, the rounds alternate, and ratios are taken within a round,
 so a load change on the shared machine hits all paths alike; the table gives the median and the
@@ -55,6 +58,10 @@ DESIGN_ELEMENTS = ("seat", "cab.front_mount", "cab.rear_mount", "fifth_wheel",
                    "component-1.mount", "component-2.mount")
 SPEED = 60 / 3.6
 ROAD = "rough-runway"
+#: Four scenarios sharing two speeds, as the default study has: each speed's factorisation
+#: serves its roads, so the cost per design-scenario is lower than with one scenario.
+SCENARIO_SPEEDS_KMH = (60.0, 90.0)
+SCENARIO_ROADS = ("rough-runway", "iso8608-C")
 #: Goals of the evaluator (per design-scenario, one core).
 GOAL_BATCH_S, GOAL_SINGLE_S = 50e-6, 0.1e-3
 #: The limit estimated from the flop count: 25-50 us per design-scenario in compiled code.
@@ -135,6 +142,8 @@ def main(argv: list[str] | None = None) -> int:
     k = ev.k0 * np.exp(rng.uniform(np.log(0.25), np.log(4), (n_batch, len(DESIGN_ELEMENTS))))
     c = ev.c0 * np.exp(rng.uniform(np.log(0.25), np.log(4), (n_batch, len(DESIGN_ELEMENTS))))
     dk, dc = ev.absolute_to_delta(k, c)
+    scenario_speeds = [v / 3.6 for v in SCENARIO_SPEEDS_KMH]
+    scenario_roads = [get_road(name) for name in SCENARIO_ROADS]
     ctl = control_transfer_factory(model, specs)
     compiled = kernel.available()
 
@@ -146,9 +155,10 @@ def main(argv: list[str] | None = None) -> int:
     if ctl is not None:
         agreement["control"] = float(np.abs(ctl[0](grid.f, SPEED) - H_naive).max() / scale)
     if compiled:
-        a = ev.mean_squares([SPEED], [road], dk, dc, kernel="compiled")
         b = ev.mean_squares([SPEED], [road], dk, dc, kernel="numpy")
-        agreement["compiled vs numpy mean squares"] = float(max(np.max(np.abs(x / y - 1)) for x, y in zip(a, b)))
+        for name in ("compiled", "loop"):
+            a = ev.mean_squares([SPEED], [road], dk, dc, kernel=name)
+            agreement[f"{name} vs numpy mean squares"] = float(max(np.max(np.abs(x / y - 1)) for x, y in zip(a, b)))
 
     paths = [("naive", "per-frequency 17x17 solve loop (baseline)", 1, 1,
               lambda: naive_transfer(model, grid.f, SPEED, specs), 2)]
@@ -165,8 +175,15 @@ def main(argv: list[str] | None = None) -> int:
     paths.append(("evaluator-numpy", "RideEvaluator, one design, NumPy reference", 1, 1,
                   lambda: ev.mean_squares([SPEED], [road], dk[:1], dc[:1], kernel="numpy"), 10))
     if compiled:
+        paths.append(("evaluator-loop", "RideEvaluator, one design, scratch-array kernel", 1, 1,
+                      lambda: ev.mean_squares([SPEED], [road], dk[:1], dc[:1], kernel="loop"), 50))
         paths.append(("batch", f"RideEvaluator, {n_batch} designs in one call, compiled, per design", n_batch, 1,
                       lambda: ev.mean_squares([SPEED], [road], dk, dc, kernel="compiled"), 1))
+        paths.append(("batch-loop", f"RideEvaluator, {n_batch} designs in one call, scratch-array kernel, per design",
+                      n_batch, 1, lambda: ev.mean_squares([SPEED], [road], dk, dc, kernel="loop"), 1))
+        paths.append(("batch-4", f"RideEvaluator, {n_batch} designs x 4 scenarios ({' and '.join(SCENARIO_ROADS)} at "
+                      f"{' and '.join(f'{v:g}' for v in SCENARIO_SPEEDS_KMH)} km/h, one call), compiled, per design-scenario",
+                      4 * n_batch, 1, lambda: ev.mean_squares(scenario_speeds, scenario_roads, dk, dc), 1))
     paths.append(("batch-numpy", f"RideEvaluator, {n_batch} designs in one call, NumPy, per design", n_batch, 1,
                   lambda: ev.mean_squares([SPEED], [road], dk, dc, kernel="numpy"), 1))
     for p in paths:               # warm up: compilation, caches, imports
@@ -229,6 +246,12 @@ def main(argv: list[str] | None = None) -> int:
     lines += ["", "## Against the goals and the flop-count limit", ""]
     if compiled:
         single, batch = summary["evaluator"]["median_s"], summary["batch"]["median_s"]
+        batch4 = summary["batch-4"]["median_s"]
+
+        def ratio(a, b):
+            """Median over rounds of b's time over a's: a's speed-up on b."""
+            t = df.pivot(index="round", columns="path", values="cpu_seconds")
+            return (t[b] / t[a]).median()
         lines += [
             f"* One design: {single * 1e3:.4f} ms CPU, {summary['evaluator']['wall_s'] * 1e3:.4f} ms wall (goal <= {GOAL_SINGLE_S * 1e3:g} ms: {ok(single <= GOAL_SINGLE_S)}, {single / GOAL_SINGLE_S:.2f}x the goal), "
             f"{summary['evaluator']['speedup']:.0f}x the naive loop, "
@@ -237,6 +260,12 @@ def main(argv: list[str] | None = None) -> int:
             f"{summary['batch']['wall_s'] * 1e6:.1f} us wall (goal <= {GOAL_BATCH_S * 1e6:g} us: "
             f"{ok(batch <= GOAL_BATCH_S)}, {batch / GOAL_BATCH_S:.2f}x the goal), {summary['batch-numpy']['median_s'] / batch:.1f}x the NumPy reference "
             f"path; peak traced memory {peak_mb:.1f} MiB.",
+            f"* Four scenarios on two speeds (the default study's shape), batch of {n_batch}: {batch4 * 1e6:.1f} us CPU "
+            f"per design-scenario (goal <= {GOAL_BATCH_S * 1e6:g} us: {ok(batch4 <= GOAL_BATCH_S)}): each speed's "
+            "factorisation serves its roads.",
+            f"* Unrolled against scratch-array kernel (`truckride.physics.kernel_unrolled` against "
+            f"`truckride.physics.kernel`, median of the ratios within a round): {ratio('batch', 'batch-loop'):.2f}x in "
+            f"the batch, {ratio('evaluator', 'evaluator-loop'):.2f}x for one design.",
             f"* Flops: the kernel does {flops / 1e3:.0f} kflop per design-scenario (`truckride.physics.kernel.flop_count`; "
             "the issue's 250 kflop counted the solve and E y only), so the batch runs at "
             f"{flops / batch / 1e9:.1f} GFlop/s and the single design at {flops / single / 1e9:.1f} GFlop/s. The "
@@ -245,9 +274,9 @@ def main(argv: list[str] | None = None) -> int:
             f"* Reachable rate: a one-thread BLAS dgemm of order {DGEMM_N}, timed in the same rounds, ran at "
             f"{gemm_rate.median() / 1e9:.1f} GFlop/s (median; {gemm_rate.min() / 1e9:.1f}-{gemm_rate.max() / 1e9:.1f}). "
             f"Within a round the batch kernel reached {batch_share.median() * 100:.0f} % of it and the single design "
-            f"{single_share.median() * 100:.0f} %: the kernel's loops over frequency load and store their "
-            "scratch arrays at every update step (`truckride.physics.kernel` docstring), so they are bound by memory "
-            f"operations, not arithmetic. Meeting the batch goal needs {flops / GOAL_BATCH_S / 1e9:.1f} GFlop/s, "
+            f"{single_share.median() * 100:.0f} %. The factorisation now keeps its entries in registers "
+            "(`truckride.physics.kernel_unrolled`); what remains is mostly H = Y0 - E y, about one load per "
+            f"multiply-add. Meeting the batch goal needs {flops / GOAL_BATCH_S / 1e9:.1f} GFlop/s, "
             f"{flops / GOAL_BATCH_S / gemm_rate.median() * 100:.0f} % of the dgemm rate.",
         ]
     else:

@@ -318,7 +318,7 @@ def kernel_calls(monkeypatch):
 
     calls = []
     real_get, real_gradient = kernel.get, kernel.gradient
-    monkeypatch.setattr(kernel, "get", lambda r: calls.append(("get", r)) or real_get(r))
+    monkeypatch.setattr(kernel, "get", lambda r, n_speed=None: calls.append(("get", r)) or real_get(r, n_speed))
     monkeypatch.setattr(kernel, "gradient", lambda: calls.append(("gradient", None)) or real_gradient())
     return calls
 
@@ -363,7 +363,7 @@ def test_kernel_errors(model, monkeypatch):
     err = _error(ev.mean_squares_gradient, [20.0], road, dk[0], dc[0], "Wx")
     assert err.field == "weighting" and err.value == "Wx" and "Wk" in err.allowed and "Wd" in err.allowed
     want = f"dk={dk[0].tolist()}, dc={dc[0].tolist()}"
-    monkeypatch.setattr(kernel, "get", lambda r: (lambda *args: 0))
+    monkeypatch.setattr(kernel, "get", lambda r, n_speed=None: (lambda *args: 0))
     monkeypatch.setattr(kernel, "gradient", lambda: (lambda *args: 0))
     monkeypatch.setattr(kernel, "available", lambda: True)
     err = _error(ev.mean_squares, [20.0], road, dk, dc)

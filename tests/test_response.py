@@ -283,10 +283,12 @@ needs_numba = pytest.mark.skipif(not kernel.available(), reason="numba is not in
 @needs_numba
 @pytest.mark.parametrize("factor", [4.0, 20.0])
 @pytest.mark.parametrize("weighting", ["Wk", "Wd"])
-def test_compiled_kernel_equals_numpy_path(model, factor, weighting):
+@pytest.mark.parametrize("speeds_kmh", [(40, 60, 90), (60, 90)])
+def test_compiled_kernel_equals_numpy_path(model, factor, weighting, speeds_kmh):
     """The compiled kernel and the stacked LAPACK solves (the reference) agree to 1e-12 over
-    the default design space (k, c at 1/4-4x the reference) and a wider one (1/20-20x); three
-    speeds and two roads in one call. Both are exact to rounding, so any formula slip (a
+    the default design space (k, c at 1/4-4x the reference) and a wider one (1/20-20x); two
+    roads in one call, with three speeds (the scratch-array kernel) and two (the unrolled one,
+    ``kernel_unrolled.MAX_SPEEDS``). Both are exact to rounding, so any formula slip (a
     missing pivot, a wrong sign of s, a mixed-up road or speed axis) shows far above 1e-12."""
     rng = np.random.default_rng(11)
     ev = RideEvaluator(model, design_elements=DESIGN_ELEMENTS)
@@ -294,7 +296,7 @@ def test_compiled_kernel_equals_numpy_path(model, factor, weighting):
     c = ev.c0 * np.exp(rng.uniform(-np.log(factor), np.log(factor), (40, 6)))
     dk, dc = ev.absolute_to_delta(k, c)
     roads = [get_road("smooth-highway"), get_road("rough-runway")]
-    speeds = [40 / 3.6, 60 / 3.6, 90 / 3.6]
+    speeds = [v / 3.6 for v in speeds_kmh]
     fast = ev.mean_squares(speeds, roads, dk, dc, weighting, kernel="compiled")
     ref = ev.mean_squares(speeds, roads, dk, dc, weighting, kernel="numpy")
     for a, b in zip(fast, ref):
@@ -326,10 +328,12 @@ def test_compiled_kernel_any_number_of_elements(model, elements):
 
 
 @needs_numba
-def test_compiled_kernel_pivots(model):
+@pytest.mark.parametrize("path", ["compiled", "loop"])
+def test_compiled_kernel_pivots(model, path):
     """A design that zeroes the first diagonal entry of I + Delta G at one grid frequency:
     elimination without row exchanges would divide by (rounding-level) zero there, so only a
-    pivoting kernel matches the LAPACK reference."""
+    pivoting kernel matches the LAPACK reference. Both compiled kernels: "compiled" is the
+    unrolled one here (r = 6, one speed), "loop" the scratch-array one."""
     ev = RideEvaluator(model, design_elements=DESIGN_ELEMENTS)
     f0 = 57
     delta = -1.0 / ev._G[f0, 0, 0]                         # 1 + delta G_00 = 0 at grid node f0
@@ -341,7 +345,7 @@ def test_compiled_kernel_pivots(model):
     lhs = np.eye(6) + (dk[0] + 1j * w0 * dc[0])[:, None] * ev._G[f0]
     assert abs(lhs[0, 0]) < 1e-12 * np.abs(lhs).max()
     road = [get_road("smooth-highway")]
-    for a, b in zip(ev.mean_squares([SPEED], road, dk, dc, kernel="compiled"),
+    for a, b in zip(ev.mean_squares([SPEED], road, dk, dc, kernel=path),
                     ev.mean_squares([SPEED], road, dk, dc, kernel="numpy")):
         np.testing.assert_allclose(a, b, rtol=1e-10, atol=0)
     # The gradient kernel factorises the same matrix and applies the exchanges to W = E A^-1
@@ -462,16 +466,20 @@ from truckride.physics.vehicle import Vehicle
 from truckride.physics import kernel
 ev = RideEvaluator(RideModel(Vehicle.reference()), FrequencyGrid(0.5, 20.0, 2, 2), ["seat"])
 road = [get_road("smooth-highway")]
-ev.mean_squares([20.0], road, np.full((1, 1), 100.0), np.zeros((1, 1)), kernel="compiled")
+from truckride.physics import kernel_unrolled
+for name in ("compiled", "loop"):
+    ev.mean_squares([20.0], road, np.full((1, 1), 100.0), np.zeros((1, 1)), kernel=name)
 ev.mean_squares_gradient([20.0], road, np.full(1, 100.0), np.zeros(1), kernel="compiled")
+unrolled = kernel_unrolled.compiled_module(1, 1)
 print(json.dumps({name: [sum(d.stats.cache_hits.values()), sum(d.stats.cache_misses.values())]
-                  for name, d in (("values", kernel.get(1)), ("gradient", kernel.gradient()))}))
+                  for name, d in (("values", kernel.get(1)), ("gradient", kernel.gradient()),
+                                  ("unrolled solve", unrolled.solve), ("unrolled outputs", unrolled.outputs))}))
 """
 
 
 @needs_numba
 def test_compiled_kernels_load_from_the_cache_in_a_new_process(tmp_path):
-    """A second process loads both kernels from numba's on-disk cache instead of compiling them
+    """A second process loads every kernel from numba's on-disk cache instead of compiling them
     (10-30 s each: every worker, test run and CLI call would pay it). Guards the kernels against
     closure variables that differ between processes (numba keys a cached closure on them: a
     dispatcher there made every process compile anew)."""
@@ -480,10 +488,10 @@ def test_compiled_kernels_load_from_the_cache_in_a_new_process(tmp_path):
     import subprocess
     import sys
 
-    env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path))
+    env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path), TRUCKRIDE_CACHE_DIR=str(tmp_path))
     runs = [json.loads(subprocess.run([sys.executable, "-c", _CACHE_PROBE], env=env, check=True,
                                       capture_output=True, text=True).stdout.strip().splitlines()[-1])
             for _ in range(2)]
-    for name in ("values", "gradient"):
+    for name in ("values", "gradient", "unrolled solve", "unrolled outputs"):
         assert runs[0][name][1] >= 1, (name, runs)        # the first process compiled (a miss)
         assert runs[1][name] == [1, 0], (name, runs)      # the second loaded it: a hit, no miss

@@ -46,6 +46,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from truckride.physics import kernel_unrolled
+
 _KERNELS: dict = {}
 #: Largest r with a kernel of its own; above it one kernel takes r at run time. Measured
 #: (``results/benchmarks/scaling.md``): the unrolled sum pays up to r = 17 and costs about
@@ -78,14 +80,19 @@ def available() -> bool:
     return _ERROR is None
 
 
-def get(r: int):
+def get(r: int, n_speed: int | None = None):
     """The compiled kernel for ``r`` design elements, or None if numba is not installed.
 
-    Each r up to ``SPECIALISED_MAX`` has its own kernel, compiled on first use and cached on
-    disk by numba (the cache key includes r): with r a compile-time constant the loop over the
-    design elements in E y has a fixed length, so each output is summed in registers (see the
-    module docstring). Larger r share one kernel that reads r from the designs.
+    With ``n_speed`` given and (r, n_speed) small enough, the kernel of
+    :mod:`truckride.physics.kernel_unrolled`, whose per-frequency solve is written out for that
+    r and number of speeds (about 3x faster per design). Otherwise this module's: each r up to
+    ``SPECIALISED_MAX`` has its own kernel, compiled on first use and cached on disk by numba
+    (the cache key includes r): with r a compile-time constant the loop over the design
+    elements in E y has a fixed length, so each output is summed in registers (see the module
+    docstring). Larger r share one kernel that reads r from the designs.
     """
+    if n_speed is not None and kernel_unrolled.applies(r, n_speed) and available():
+        return kernel_unrolled.get(r, n_speed)
     key = int(r) if r <= SPECIALISED_MAX else 0
     if key not in _KERNELS and available():
         _KERNELS[key] = _build(key)

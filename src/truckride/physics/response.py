@@ -52,9 +52,11 @@ BAND_PANELS_PER_RIPPLE = 4
 BAND_MIN_PANELS = 4
 
 ACCELERATION, STROKE, TYRE_FORCE = "acceleration", "stroke", "tyre_force"
-#: Implementations of ``RideEvaluator.mean_squares``: "compiled" (``truckride.physics.kernel``, numba;
-#: the default when numba is installed) and "numpy" (stacked LAPACK solves; the reference).
-KERNELS = ("compiled", "numpy")
+#: Implementations of ``RideEvaluator.mean_squares``: "compiled" (numba, the default when numba is
+#: installed: ``truckride.physics.kernel_unrolled`` where it applies, else ``truckride.physics.kernel``),
+#: "loop" (always ``truckride.physics.kernel``; a cross-check) and "numpy" (stacked LAPACK solves;
+#: the reference).
+KERNELS = ("compiled", "loop", "numpy")
 QUANTITIES = (ACCELERATION, STROKE, TYRE_FORCE)
 
 
@@ -452,7 +454,7 @@ class RideEvaluator:
         dk, dc = self._check_design(dk, dc)
         if weighting not in self._w2:
             raise unknown_name_error("weighting", weighting, tuple(self._w2))
-        compiled = self._use_compiled(kernel, len(self.design_index))
+        compiled = self._use_compiled(kernel, len(self.design_index), len(speeds))
         if compiled is not None and dk is not None and len(self.design_index):
             return self._mean_squares_compiled(compiled, speeds, roads, dk, dc, weighting)
         q = self.road_weights(roads, speeds)                                          # (ns, nf, nr)
@@ -470,10 +472,11 @@ class RideEvaluator:
         return ms, msw
 
     @staticmethod
-    def _use_compiled(name, r):
-        """The compiled kernel for r design elements, None for the NumPy path (or r = 0)."""
+    def _use_compiled(name, r, n_speed=None):
+        """The compiled kernel for r design elements (and n_speed speeds), None for the NumPy path
+        (or r = 0)."""
         if name is None:
-            return kernel.get(r) if r else None
+            return kernel.get(r, n_speed) if r else None
         if name not in KERNELS:
             raise unknown_name_error("kernel", name, KERNELS)
         if name == "numpy":
@@ -481,7 +484,7 @@ class RideEvaluator:
         if not kernel.available():
             raise ParameterError("kernel", name, "needs numba, which is not installed (pip install numba); "
                                  "use kernel='numpy'")
-        return kernel.get(r) if r else None
+        return kernel.get(r, None if name == "loop" else n_speed) if r else None
 
     def _road_weights_split(self, roads, speeds, weighting):
         """Road weights in the kernel's layout (ns, nr, nf), unweighted and |W|^2-weighted; cached."""
@@ -496,14 +499,23 @@ class RideEvaluator:
         return self._q_memo[key]
 
     def _mean_squares_compiled(self, compiled, speeds, roads, dk, dc, weighting):
-        self._base_response(speeds)
-        _, _, (Y0r, Y0i), (P0r, P0i) = self._memo[speeds.tobytes()]
-        q, qw = self._road_weights_split(roads, speeds, weighting)
+        # The kernel's arguments but the designs, kept per speeds, roads and weighting: an NLP
+        # or a single-design call repeats them, and looking them up piece by piece costs more
+        # than the kernel's own work on a small problem.
+        key = (speeds.tobytes(), tuple(roads), weighting, "kernel arguments")
+        fixed = self._q_memo.get(key)
+        if fixed is None:
+            self._base_response(speeds)
+            _, _, (Y0r, Y0i), (P0r, P0i) = self._memo[speeds.tobytes()]
+            q, qw = self._road_weights_split(roads, speeds, weighting)
+            fixed = (self._w, *self._Gri, *self._Eri, Y0r, Y0i, P0r, P0i, q, qw, self._acc_col)
+            if len(self._q_memo) > 64:
+                self._q_memo.clear()
+            self._q_memo[key] = fixed
         nd = dk.shape[0]
         ms = np.empty((nd, len(speeds), len(roads), self.n_outputs))
         msw = np.empty((nd, len(speeds), len(roads), self._n_acc))
-        i = compiled(self._w, *self._Gri, *self._Eri, Y0r, Y0i, P0r, P0i, q, qw, self._acc_col,
-                     np.ascontiguousarray(dk), np.ascontiguousarray(dc), ms, msw)
+        i = compiled(*fixed, np.ascontiguousarray(dk), np.ascontiguousarray(dc), ms, msw)
         if i >= 0:
             raise ParameterError("dk, dc", f"design {i}: dk={dk[i].tolist()}, dc={dc[i].tolist()}",
                                  "make the dynamic stiffness singular at a grid frequency")

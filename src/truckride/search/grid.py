@@ -357,10 +357,6 @@ def _execute(shared: SharedProblem, todo: list, n_jobs: int, client, on_done, cs
         backend, config, workers = "loky", {"inner_max_num_threads": 1, **loky_config()}, n_jobs
     if not todo:
         return backend, workers
-    if backend == "loky":
-        # One design in this process first: the compiled kernels are built (or loaded) and
-        # cached on disk once, here, rather than by every worker at the same time.
-        evaluate_chunk(shared.get(), 0, todo[0][2][:1])
     index = {start: i for i, start, _, _ in todo}
     with joblib.parallel_config(backend=backend, n_jobs=n_jobs, **config):
         parallel = joblib.Parallel(return_as="generator_unordered", batch_size=1)

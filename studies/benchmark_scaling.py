@@ -1,7 +1,9 @@
 """How the compiled evaluator's time scales: frequencies, design elements, scenarios, batch size.
 
 Writes ``results/benchmarks/scaling.md``, ``scaling.csv`` and ``scaling.provenance.json``:
-the time of ``RideEvaluator.mean_squares`` (compiled kernel, ``truckride.physics.kernel``) against
+the time of ``RideEvaluator.mean_squares`` (the scratch-array kernel of ``truckride.physics.kernel``,
+``kernel="loop"``, whose cost model these sweeps test; the unrolled kernel that is the default
+for r <= 6 and up to two speeds is measured in ``benchmark_evaluator.py``) against
 
 * the number of frequencies nf (grids of 5-100 panels of 8 nodes),
 * the number of design elements r = 1 ... 20,
@@ -39,6 +41,9 @@ import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 
 from truckride.physics import kernel  # noqa: E402
+
+#: The kernel every sweep times: one implementation across the whole range of each sweep.
+KERNEL = "loop"
 from truckride.physics.model import RideModel  # noqa: E402
 from truckride.provenance import provenance, write_json  # noqa: E402
 from truckride.physics.response import FrequencyGrid, RideEvaluator  # noqa: E402
@@ -127,7 +132,7 @@ def main(argv=None) -> int:
     panels = (5, 10, 25, 50, 100) if not args.quick else (5, 25, 50)
     evs = {p: RideEvaluator(model, FrequencyGrid(panels=p), DESIGN_ELEMENTS) for p in panels}
     sweeps["frequencies"] = [(p * 8, (lambda ev=evs[p], d=_designs(evs[p], nd):
-                                      ev.mean_squares([SPEED], [road], *d)), nd) for p in panels]
+                                      ev.mean_squares([SPEED], [road], *d, kernel=KERNEL)), nd) for p in panels]
     # Design elements (synthetic inputs, see the docstring).
     rs = range(1, 21) if not args.quick else (1, 2, 4, 8, 16, 20)
     sweeps["design elements r"] = [(r, _synthetic_call(r, nd), nd) for r in rs]
@@ -137,15 +142,15 @@ def main(argv=None) -> int:
     roads = list(WONG_ROADS.values())
     counts = (1, 2, 4, 8, 16) if not args.quick else (1, 4, 16)
     sweeps["speeds (one road each)"] = [
-        (n, (lambda n=n: ev.mean_squares(np.linspace(10, 30, n), [road], dk, dc)), nd * n) for n in counts]
+        (n, (lambda n=n: ev.mean_squares(np.linspace(10, 30, n), [road], dk, dc, kernel=KERNEL)), nd * n) for n in counts]
     sweeps["roads (one speed)"] = [
-        (n, (lambda n=n: ev.mean_squares([SPEED], roads[:n], dk, dc)), nd * n)
+        (n, (lambda n=n: ev.mean_squares([SPEED], roads[:n], dk, dc, kernel=KERNEL)), nd * n)
         for n in range(1, len(roads) + 1)]
     # Batch size.
     big_dk, big_dc = _designs(ev, 10_000)
     sizes = (1, 10, 100, 1000, 10_000) if not args.quick else (1, 100, 1000)
     sweeps["designs per call"] = [
-        (n, (lambda n=n: ev.mean_squares([SPEED], [road], big_dk[:n], big_dc[:n])), n) for n in sizes]
+        (n, (lambda n=n: ev.mean_squares([SPEED], [road], big_dk[:n], big_dc[:n], kernel=KERNEL)), n) for n in sizes]
 
     records = []
     for rnd in range(rounds):
@@ -158,7 +163,7 @@ def main(argv=None) -> int:
     df.to_csv(out / "scaling.csv", index=False, float_format="%.6g")
 
     cmd = "python studies/benchmark_scaling.py" + (" " + " ".join(sys.argv[1:]) if argv is None and sys.argv[1:] else "")
-    lines = ["# Evaluator scaling (compiled kernel)", "",
+    lines = ["# Evaluator scaling (compiled scratch-array kernel, `kernel=\"loop\"`)", "",
              f"Command: `{cmd}`. {rounds} round(s); 1-minute load average {load_start[0]:.2f} at the start, "
              f"{os.getloadavg()[0]:.2f} at the end (2 shared cores). Times are CPU time of the timing thread; the "
              "slopes come from points measured side by side. BLAS on one thread. Defaults when not swept: r = 6, "

@@ -113,9 +113,8 @@ def cache_dir() -> Path:
     folder = base / "kernels"
     try:
         folder.mkdir(parents=True, exist_ok=True)
-        probe = folder / f".probe-{os.getpid()}"
-        probe.write_text("")
-        probe.unlink()
+        if not os.access(folder, os.W_OK):
+            raise PermissionError(folder)
     except OSError:
         folder = Path(tempfile.gettempdir()) / f"truckride-{os.getuid() if hasattr(os, 'getuid') else 'user'}" / "kernels"
         folder.mkdir(parents=True, exist_ok=True)

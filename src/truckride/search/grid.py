@@ -476,7 +476,9 @@ def run_grid(problem: DesignProblem, out_dir, method: str = "full", levels=None,
                         levels=level_counts(problem, levels), backend=backend, n_jobs=n_jobs,
                         workers=workers, chunk_size=chunk_size, chunks_evaluated=len(todo),
                         chunks_skipped=skipped, table_format=table_format)
-    result._chunk_files = (_table_fingerprint(result.table), paths)
+    if saved_table_format(table_format, n) == "csv":
+        # Only a CSV table is joined from the chunks' rows, and only if unchanged since.
+        result._chunk_files = (_table_fingerprint(result.table), paths)
     t4 = time.perf_counter()
     result.timings.update(setup_s=t1 - t0, evaluate_s=t2 - t1, assemble_s=t4 - t2)
     result.wall_time_s = t4 - t0

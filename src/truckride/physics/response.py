@@ -19,7 +19,8 @@ Matrix Computations, sec. 2.1.4) gives exactly
 
 so after one factorisation of Z0 per frequency each design costs an r x r solve per
 frequency (r <= 12) instead of a 17 x 17 one, and the speed enters only through b. That
-per-design work runs in the compiled kernel of :mod:`truckride.physics.kernel` (its cost model is
+per-design work runs in a compiled kernel: :mod:`truckride.physics.kernel_unrolled` for up to 6
+design elements and 2 speeds, :mod:`truckride.physics.kernel` otherwise (its cost model is
 there); ``RideEvaluator.mean_squares(..., kernel="numpy")`` keeps the NumPy reference.
 """
 from __future__ import annotations
@@ -438,8 +439,8 @@ class RideEvaluator:
         chunk : int
             Designs per internal block of the "numpy" kernel: small blocks stay in cache
             (16 measured fastest).
-        kernel : {"compiled", "numpy"}, optional
-            Implementation (``KERNELS``); default "compiled" if numba is installed. Both give
+        kernel : {"compiled", "loop", "numpy"}, optional
+            Implementation (``KERNELS``); default "compiled" if numba is installed. All give
             the same numbers to rounding.
 
         Returns

@@ -45,6 +45,8 @@ from pathlib import Path
 
 import numpy as np
 
+from truckride.runlock import write_text_atomic
+
 log = logging.getLogger(__name__)
 
 #: Largest number of design elements and of speeds with a kernel of its own. The code grows as
@@ -129,9 +131,7 @@ def _load(r: int, n_speed: int):
     name = f"truckride_ms_r{r}_s{n_speed}_{digest}"
     path = cache_dir() / f"{name}.py"
     if not path.exists():
-        tmp = path.with_suffix(f".{os.getpid()}.tmp")
-        tmp.write_text(text)
-        os.replace(tmp, path)          # atomic: a parallel worker never imports half a file
+        write_text_atomic(path, text)  # a parallel worker never imports half a file
     _configure_llvm()
     spec = importlib.util.spec_from_file_location(name, path)
     module = importlib.util.module_from_spec(spec)

@@ -85,7 +85,8 @@ def get(r: int, n_speed: int | None = None):
 
     With ``n_speed`` given and (r, n_speed) small enough, the kernel of
     :mod:`truckride.physics.kernel_unrolled`, whose per-frequency solve is written out for that
-    r and number of speeds (about 3x faster per design). Otherwise this module's: each r up to
+    r and number of speeds (measured side by side, about 1.4x faster in a batch:
+    ``results/benchmarks/evaluator.md``). Otherwise this module's: each r up to
     ``SPECIALISED_MAX`` has its own kernel, compiled on first use and cached on disk by numba
     (the cache key includes r): with r a compile-time constant the loop over the design
     elements in E y has a fixed length, so each output is summed in registers (see the module

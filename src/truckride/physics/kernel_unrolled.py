@@ -55,7 +55,10 @@ log = logging.getLogger(__name__)
 MAX_ELEMENTS = 6
 MAX_SPEEDS = 2
 #: Outputs per pass over the frequencies in H = Y0 - E y: each pass loads y once, so the loads
-#: per multiply-add fall from about 1 to about 0.7 (4 outputs: 12 + 4 x 14 loads for 96).
+#: per multiply-add fall from about 1 to about 0.7 (counted: 4 outputs, 12 + 4 x 14 loads for 96).
+#: Measured side by side against one output per pass, the whole kernel (in an earlier layout,
+#: solve and outputs in one function): 1.07x (2 outputs: 1.10x,
+#: within the noise of 4).
 OUTPUT_BLOCK = 4
 #: Designs solved before their outputs are formed: their y (32 x n_s x r x nf complex, 0.6 MB
 #: for r = 6, one speed, 200 frequencies) stays in the L2 cache, and the two calls per block
@@ -153,7 +156,9 @@ def _kernel(solve, outputs, r: int, n_speed: int):
             raise ValueError(f"dk, Y0: the kernel was generated for r = {r} and {n_speed} speed(s)")
         yr = np.empty((min(nd, DESIGN_BLOCK), n_speed, r, nf))
         yi = np.empty_like(yr)
-        if nd <= DESIGN_BLOCK:          # one block: no views to make (a single design's call)
+        if nd <= DESIGN_BLOCK:
+            # One block: the arrays as they are. Their eight views cost numba's dispatch about
+            # 12 us more, measured side by side on one design (0.10 against 0.11 ms per call).
             singular = solve(w, Gr, Gi, P0r, P0i, dk, dc, yr, yi)
             if singular < 0:
                 outputs(Er, Ei, Y0r, Y0i, q, qw, acc, yr, yi, ms, msw)

@@ -130,6 +130,29 @@ def test_middle_chunk_deleted_is_recomputed_alone(problem, clean, tmp_path):
     pd.testing.assert_frame_equal(resumed.table, clean.table, check_exact=True)
 
 
+@pytest.mark.parametrize("damage", ["flipped byte", "truncated", "empty"])
+def test_damaged_chunk_is_evaluated_again(problem, clean, tmp_path, damage):
+    """A chunk file changed on disk (a bit flip inside its floats, caught by the member's CRC;
+    a cut file; an empty one) is evaluated again with a warning naming it, not read as data
+    and not a traceback; the others are kept."""
+    out = tmp_path / "run"
+    run_grid(problem, out, chunk_size=2, progress=False)
+    path = out / "chunks" / "chunk-00003.npz"
+    data = bytearray(path.read_bytes())
+    if damage == "flipped byte":
+        at = data.index(b"floats.npy") + 200  # inside the float array, past its .npy header
+        data[at] ^= 0x01
+    elif damage == "truncated":
+        data = data[: len(data) // 2]
+    else:
+        data = bytearray()
+    path.write_bytes(bytes(data))
+    with pytest.warns(UserWarning, match="chunk-00003.npz is damaged"):
+        resumed = run_grid(problem, out, chunk_size=2, progress=False)
+    assert resumed.chunks_evaluated == 1 and resumed.chunks_skipped == 8
+    pd.testing.assert_frame_equal(resumed.table, clean.table, check_exact=True)
+
+
 @pytest.mark.parametrize("chunk_size", [4, 17])
 def test_grid_size_not_a_multiple_of_the_chunk_size(problem, clean, tmp_path, chunk_size):
     """Guards against the number of chunks rounded down, which drops the last, partly full

@@ -14,7 +14,7 @@ import pytest
 from truckride.problem.design import DesignProblem, Scenario, Variable
 from truckride.errors import ParameterError
 from truckride.search.candidate import best_row
-from truckride.search.grid import (ChunkMismatchError, GridResult, chunk_text, csv_text, grid_designs,
+from truckride.search.grid import (ChunkMismatchError, GridResult, chunk_text, csv_text, grid_designs, grid_levels,
                                    read_table, run_grid)
 from truckride.search.nondominated import non_dominated, non_dominated_mask
 from truckride.physics.vehicle import Vehicle
@@ -58,6 +58,17 @@ def test_table_equals_direct_evaluation_bit_for_bit(problem, full):
     pd.testing.assert_frame_equal(t[numeric], direct[numeric], check_exact=True)
     assert t["binding"].tolist() == direct["binding"].tolist()
     assert t["feasible"].tolist() == direct["feasible"].tolist()
+
+
+def test_full_factorial_rows_are_itertools_product_exactly(problem):
+    """The vectorised enumeration gives itertools.product's rows of the level values, bit for
+    bit, with unequal level counts (so a transposed or reversed order would show)."""
+    levels = {"seat.stiffness": 4, "seat.damping": 2, "fifth_wheel.stiffness": 3}
+    values = grid_levels(problem, levels)
+    expected = np.array(list(itertools.product(*values.values())))
+    got = grid_designs(problem, "full", levels)[problem.names].to_numpy()
+    assert got.shape == (24, 3)
+    np.testing.assert_array_equal(got, expected)
 
 
 def test_levels_override_by_int_and_by_name(problem):

@@ -23,12 +23,13 @@ from __future__ import annotations
 
 import dataclasses
 import hashlib
-import itertools
 import json
 import math
 import os
 import pickle
 import time
+import warnings
+import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -42,8 +43,8 @@ from truckride.problem.design import DesignProblem
 from truckride.errors import ParameterError, TruckrideError, unknown_name_error
 from truckride.search.nondominated import non_dominated
 # read_table is part of this module's interface: a grid's table is read back with it.
-from truckride.search.tablefile import (chunk_text, csv_text, frame_bytes, frame_from_bytes, read_table,  # noqa: F401
-                                       write_table_csv)
+from truckride.search.tablefile import (chunk_arrays, chunk_text, csv_text, frame_bytes, frame_from_arrays,  # noqa: F401
+                                        frame_from_bytes, read_table, write_frame_npz, write_table_csv)
 from truckride.provenance import write_json, write_provenance
 from truckride.runlock import loky_config, write_text_atomic
 
@@ -137,7 +138,9 @@ def grid_designs(problem: DesignProblem, method: str = "full", levels=None, base
         if n > MAX_DESIGNS:
             raise ParameterError("levels", {k: len(v) for k, v in values.items()},
                                  f"give {n} designs; at most {MAX_DESIGNS} are allowed (use fewer levels)")
-        X = np.array(list(itertools.product(*values.values())), dtype=float).reshape(n, len(names))
+        # meshgrid "ij" raveled in C order is itertools.product's order; 0.2 s less for 15,625.
+        mesh = np.meshgrid(*[np.asarray(v, dtype=float) for v in values.values()], indexing="ij")
+        X = np.stack([m.ravel() for m in mesh], axis=1).reshape(n, len(names))
         out = pd.DataFrame(X, columns=names)
     else:
         x0 = problem.baseline() if base is None else problem.as_array(base)
@@ -254,6 +257,23 @@ def _write_bytes_atomic(data: bytes, path: Path) -> None:
     tmp = path.with_name(path.name + ".tmp")
     tmp.write_bytes(data)
     os.replace(tmp, path)
+
+
+def _read_chunk(path: Path) -> dict[str, np.ndarray] | None:
+    """A finished chunk's arrays, or None (with a warning) if its file is damaged.
+
+    Chunk files are written atomically, so damage means the disk or a user changed one: it
+    is evaluated again rather than failing the resumed run.
+    """
+    try:
+        part = chunk_arrays(path.read_bytes())
+        missing = {"columns", "float_columns", "floats"} - part.keys()
+        if missing:
+            raise KeyError(f"no {', '.join(sorted(missing))}")
+        return part
+    except (TruckrideError, zipfile.BadZipFile, ValueError, KeyError, EOFError, OSError) as exc:
+        warnings.warn(f"{path} is damaged ({exc}); its designs are evaluated again", stacklevel=3)
+        return None
 
 
 def _table_fingerprint(table: pd.DataFrame) -> tuple:
@@ -438,11 +458,12 @@ def run_grid(problem: DesignProblem, out_dir, method: str = "full", levels=None,
     varied = designs["varied"].to_numpy() if method == "oat" else None
     n_chunks = manifest["n_chunks"]
     paths = [_chunk_path(chunk_dir, i) for i in range(n_chunks)]
-    frames: dict[int, pd.DataFrame] = {}
+    parts: dict[int, dict[str, np.ndarray]] = {}
     todo = []
     for i, path in enumerate(paths):
-        if path.exists():
-            frames[i] = frame_from_bytes(path.read_bytes())
+        part = _read_chunk(path) if path.exists() else None
+        if part is not None:
+            parts[i] = part
         else:
             lo, hi = i * chunk_size, (i + 1) * chunk_size
             todo.append((i, lo, X[lo:hi], None if varied is None else varied[lo:hi]))
@@ -453,7 +474,7 @@ def run_grid(problem: DesignProblem, out_dir, method: str = "full", levels=None,
     def on_done(i, data):
         _write_bytes_atomic(data, paths[i])
         # Parsed from the same bytes as a resumed run reads from disk: identical tables either way.
-        frames[i] = frame_from_bytes(data)
+        parts[i] = chunk_arrays(data)
         bar.update(1)
 
     t1 = time.perf_counter()
@@ -464,7 +485,7 @@ def run_grid(problem: DesignProblem, out_dir, method: str = "full", levels=None,
         bar.close()
     t2 = time.perf_counter()
 
-    table = pd.concat([frames.pop(i) for i in range(n_chunks)], ignore_index=True)
+    table = frame_from_arrays([parts.pop(i) for i in range(n_chunks)])
     if not np.array_equal(table["design"].to_numpy(), np.arange(n)):
         raise ChunkMismatchError(f"the chunks in {chunk_dir} do not number designs 0..{n - 1}; "
                                  "pass restart=True to recompute them")
@@ -632,7 +653,7 @@ class GridResult:
             if not self._table_from_chunks(out / "table.csv"):
                 write_table_csv(self.table, out / "table.csv")
         else:
-            _write_bytes_atomic(frame_bytes(self.table), out / "table.npz")
+            write_frame_npz(self.table, out / "table.npz")
         write_table_csv(self.non_dominated, out / "non_dominated.csv")
         write_text_atomic(out / "best.toml", self.best_toml())
         write_json(out / "best.json", {

@@ -10,6 +10,7 @@ import csv
 import io
 import os
 import zipfile
+import zlib
 from pathlib import Path
 
 import numpy as np
@@ -43,6 +44,25 @@ def frame_bytes(df: pd.DataFrame, text: str | None = None) -> bytes:
     arrays reads and writes in a memory copy, where an array per column costs a header each
     (about 0.5 ms per array to parse). Other columns are stored one by one, text as unicode.
     """
+    buf = io.BytesIO()
+    np.savez(buf, **_frame_arrays(df, text))
+    return buf.getvalue()
+
+
+def write_frame_npz(df: pd.DataFrame, path) -> None:
+    """Write :func:`frame_bytes` of a table straight to ``path``, through a temporary file.
+
+    Streaming to the file saves the two in-memory copies of ``frame_bytes`` (a table of 10^6
+    designs is 2 GB).
+    """
+    path = Path(path)
+    tmp = path.with_name(path.name + ".tmp")
+    with open(tmp, "wb") as f:
+        np.savez(f, **_frame_arrays(df))
+    os.replace(tmp, path)
+
+
+def _frame_arrays(df: pd.DataFrame, text: str | None = None) -> dict[str, np.ndarray]:
     columns = list(df.columns)
     # One look at the dtypes: df[c] per column builds a Series each, 60 % of this function.
     is_float = (df.dtypes == np.float64).to_numpy()
@@ -58,9 +78,7 @@ def frame_bytes(df: pd.DataFrame, text: str | None = None) -> bytes:
         if values.dtype.kind not in "fiub":
             values = values.astype(str)
         arrays[f"c{j}"] = values
-    buf = io.BytesIO()
-    np.savez(buf, **arrays)
-    return buf.getvalue()
+    return arrays
 
 
 def chunk_text(data: bytes) -> str | None:
@@ -69,17 +87,86 @@ def chunk_text(data: bytes) -> str | None:
         return z["csv"].tobytes().decode() if "csv" in z.files else None
 
 
+def chunk_arrays(data: bytes) -> dict[str, np.ndarray]:
+    """The arrays of :func:`frame_bytes`' bytes, by name, without building a DataFrame.
+
+    A grid keeps its chunks as these arrays and builds one DataFrame from all of them
+    (:func:`frame_from_arrays`): building one per chunk cost three times the reading (9 of
+    13 ms for a chunk of 977 designs x 243 columns, measured). The arrays are read-only views
+    of ``data`` (see :func:`_stored_npz_arrays`).
+    """
+    return {name: a for name, a in _stored_npz_arrays(data).items() if name != "csv"}
+
+
+def _stored_npz_arrays(data: bytes) -> dict[str, np.ndarray]:
+    """The arrays of an uncompressed ``.npz`` as views of its bytes, each member's CRC checked.
+
+    ``np.load`` copies every member through ``zipfile``'s buffered reader; a member stored
+    without compression (as ``np.savez`` writes) is a ``.npy`` image at a known offset of the
+    archive (PKWARE APPNOTE 4.3.7: a 30-byte local header, the name, the extra field, then the
+    data), so it is read in place. Compressed members take the ``zipfile`` path.
+    """
+    view = memoryview(data)
+    out = {}
+    with zipfile.ZipFile(io.BytesIO(data)) as zf:
+        for info in zf.infolist():
+            name = info.filename.removesuffix(".npy")
+            if info.compress_type != zipfile.ZIP_STORED:
+                out[name] = np.load(io.BytesIO(zf.read(info)), allow_pickle=False)
+                continue
+            head = info.header_offset
+            start = head + 30 + int.from_bytes(view[head + 26:head + 28], "little") \
+                + int.from_bytes(view[head + 28:head + 30], "little")
+            member = view[start:start + info.file_size]
+            if zlib.crc32(member) != info.CRC:
+                raise ParameterError("chunk", info.filename, "fails its CRC check: the file is damaged")
+            f = io.BytesIO(member[:min(len(member), 65546)])  # the .npy header is at most 64 KiB
+            version = np.lib.format.read_magic(f)
+            read_header = np.lib.format.read_array_header_1_0 if version == (1, 0) \
+                else np.lib.format.read_array_header_2_0
+            shape, fortran_order, dtype = read_header(f)
+            if dtype.hasobject:
+                raise ParameterError("chunk", info.filename, "holds Python objects; only plain arrays are read")
+            count = int(np.prod(shape, dtype=np.int64))
+            a = np.frombuffer(member, dtype=dtype, count=count, offset=f.tell())
+            out[name] = a.reshape(shape, order="F" if fortran_order else "C")
+    return out
+
+
+def frame_from_arrays(parts: list[dict[str, np.ndarray]]) -> pd.DataFrame:
+    """One table from the :func:`chunk_arrays` of consecutive chunks, rows in order.
+
+    The float columns are joined into one array first and become the DataFrame's single
+    float block without a further copy; the other columns are inserted at their places.
+
+    Raises
+    ------
+    ParameterError
+        If the parts do not hold the same columns.
+    """
+    if not parts:
+        raise ParameterError("parts", 0, "must hold at least one chunk")
+    columns = parts[0]["columns"].tolist()
+    floats = parts[0]["float_columns"].tolist()
+    for k, part in enumerate(parts[1:], start=1):
+        if part["columns"].tolist() != columns or part["float_columns"].tolist() != floats:
+            raise ParameterError("chunk", k, f"holds other columns than the first chunk ({len(columns)} columns)")
+    float_set = set(floats)
+    # concatenate copies even one part: the table is writable, whatever views the parts are.
+    block = np.concatenate([p["floats"] for p in parts], axis=1)
+    # floats is (columns, rows): its transpose is the (rows, columns) view pandas keeps as is.
+    df = pd.DataFrame(block.T, columns=floats, copy=False)
+    for j, col in enumerate(columns):  # ascending, so each lands at its final position
+        if col in float_set:
+            continue
+        values = np.concatenate([p[f"c{j}"] for p in parts])
+        df.insert(j, col, values.astype(object) if values.dtype.kind == "U" else values)
+    return df
+
+
 def frame_from_bytes(data: bytes) -> pd.DataFrame:
     """Inverse of :func:`frame_bytes`."""
-    with np.load(io.BytesIO(data), allow_pickle=False) as z:
-        columns = z["columns"].tolist()
-        floats = z["float_columns"].tolist()
-        df = pd.DataFrame(z["floats"].T, columns=floats)
-        for j, col in enumerate(columns):
-            if col not in df.columns:
-                values = z[f"c{j}"]
-                df[col] = values.astype(object) if values.dtype.kind == "U" else values
-    return df[columns] if list(df.columns) != columns else df
+    return frame_from_arrays([chunk_arrays(data)])
 
 
 def read_table(path) -> pd.DataFrame:

@@ -1,0 +1,73 @@
+"""The table and chunk files: the in-place ``.npz`` reader against ``np.load``, exactly."""
+import io
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from truckride.errors import ParameterError
+from truckride.search.tablefile import chunk_arrays, frame_bytes, frame_from_arrays, frame_from_bytes
+
+
+@pytest.fixture
+def table():
+    rng = np.random.default_rng(7)
+    n = 37
+    return pd.DataFrame({
+        "design": np.arange(n, dtype=np.int64),
+        "x": rng.lognormal(size=n),
+        "binding": np.where(rng.random(n) < 0.5, "seat travel", "fifth-wheel stroke"),
+        "feasible": rng.random(n) < 0.5,
+        "a_w": rng.normal(size=n) * 1e-300,  # subnormal-scale floats pass unchanged too
+    })
+
+
+def test_in_place_reader_equals_np_load(table):
+    """Every member, its dtype and its shape equal np.load's (the reference reader)."""
+    data = frame_bytes(table, "1,2\n")
+    fast = chunk_arrays(data)
+    with np.load(io.BytesIO(data), allow_pickle=False) as z:
+        slow = {k: z[k] for k in z.files if k != "csv"}
+    assert fast.keys() == slow.keys()
+    for k in slow:
+        assert fast[k].dtype == slow[k].dtype and fast[k].shape == slow[k].shape
+        np.testing.assert_array_equal(fast[k], slow[k])
+
+
+def test_compressed_npz_is_read_too(table):
+    """A member stored compressed (a table re-saved by another tool) takes zipfile's path."""
+    buf = io.BytesIO()
+    with np.load(io.BytesIO(frame_bytes(table)), allow_pickle=False) as z:
+        np.savez_compressed(buf, **{k: z[k] for k in z.files})
+    pd.testing.assert_frame_equal(frame_from_bytes(buf.getvalue()), table, check_exact=True)
+
+
+def test_round_trip_is_exact_and_writable(table):
+    """The table comes back bit for bit, in column order, and can be edited (the reader's
+    views of the file's bytes are read-only; the table must not be)."""
+    back = frame_from_bytes(frame_bytes(table))
+    pd.testing.assert_frame_equal(back, table, check_exact=True, check_dtype=False)
+    assert list(back.columns) == list(table.columns)
+    back.loc[0, "x"] = -1.0
+    assert back.loc[0, "x"] == -1.0
+
+
+def test_parts_join_in_row_order(table):
+    parts = [chunk_arrays(frame_bytes(table.iloc[lo:lo + 10])) for lo in range(0, len(table), 10)]
+    joined = frame_from_arrays(parts)
+    pd.testing.assert_frame_equal(joined, table, check_exact=True, check_dtype=False)
+
+
+def test_parts_with_other_columns_are_refused(table):
+    parts = [chunk_arrays(frame_bytes(table)), chunk_arrays(frame_bytes(table.drop(columns="x")))]
+    with pytest.raises(ParameterError, match="chunk.*1.*other columns"):
+        frame_from_arrays(parts)
+    with pytest.raises(ParameterError, match="at least one chunk"):
+        frame_from_arrays([])
+
+
+def test_flipped_byte_fails_the_crc_check(table):
+    data = bytearray(frame_bytes(table))
+    data[data.index(b"floats.npy") + 200] ^= 0x40
+    with pytest.raises(ParameterError, match="floats.npy.*CRC"):
+        chunk_arrays(bytes(data))

@@ -88,3 +88,28 @@ def test_parameters_lists_every_dotted_name(capsys):
     assert {r["name"]: r["unit"] for r in rows}["cab.rear_mount.damping"] == "N s/m"
     code, out, _ = run(capsys, "parameters", "--vehicle", "unladen")
     assert code == 0 and "component-1.mass" in out
+
+
+def test_first_use_compile_is_announced(capsys, tmp_path, monkeypatch):
+    """A command whose evaluator kernel is not yet compiled on this machine says so on stderr
+    before the wait (the solve for r = 1 and one speed, compiled into an empty cache folder),
+    and says nothing once numba has cached it there."""
+    import numpy as np
+
+    from truckride import cli
+    from truckride.physics import kernel_unrolled
+
+    def solve_once(args):
+        w, G, P0, d = np.ones(4), np.zeros((2, 1, 1, 4)), np.ones((2, 1, 1, 4)), np.ones((1, 1))
+        y = np.empty((2, 1, 1, 1, 4))
+        return kernel_unrolled.compiled_module(1, 1).solve(w, *G, *P0, d, d, *y) + 1
+
+    monkeypatch.setenv("TRUCKRIDE_CACHE_DIR", str(tmp_path))
+    monkeypatch.setattr(cli, "cmd_vehicles", solve_once)
+    for first in (True, False):
+        monkeypatch.setattr(kernel_unrolled, "_KERNELS", {})
+        code, _, err = run(capsys, "vehicles")
+        assert code == 0
+        announced = "truckride: compiling the evaluator kernel for 1 design elements and 1 speed(s)" in err
+        assert announced == first, err
+        assert (f"cached in {tmp_path}" in err) == first

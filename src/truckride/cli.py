@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import logging
 import math
 import signal
 import sys
@@ -562,12 +563,30 @@ def _show_warning(message, category, filename, lineno, file=None, line=None):
     print(f"truckride: warning: {message}", file=sys.stderr)
 
 
+def _log_to_stderr() -> logging.Handler | None:
+    """Show the package's INFO messages on stderr as ``truckride: ...`` lines.
+
+    The one such message today says that an evaluator kernel is being compiled (its first use
+    on a machine waits 20-70 s for it); without a handler Python drops INFO records, and a
+    first run would wait without saying why. None if the package's logger has handlers already.
+    """
+    package = logging.getLogger("truckride")
+    if package.handlers:
+        return None
+    handler = logging.StreamHandler(sys.stderr)
+    handler.setFormatter(logging.Formatter("truckride: %(message)s"))
+    package.addHandler(handler)
+    package.setLevel(logging.INFO)
+    return handler
+
+
 def main(argv: list[str] | None = None) -> int:
     """Run the command line; returns the exit status."""
     args = build_parser().parse_args(argv)
     previous = signal.signal(signal.SIGTERM, _on_sigterm)
     show = warnings.showwarning
     warnings.showwarning = _show_warning
+    handler = _log_to_stderr()
     try:
         return args.func(args)
     except (TruckrideError, ValueError) as exc:
@@ -588,6 +607,9 @@ def main(argv: list[str] | None = None) -> int:
     finally:
         signal.signal(signal.SIGTERM, previous)
         warnings.showwarning = show
+        if handler is not None:
+            logging.getLogger("truckride").removeHandler(handler)
+            logging.getLogger("truckride").setLevel(logging.NOTSET)
 
 
 if __name__ == "__main__":

@@ -19,6 +19,9 @@ and the cores other processes kept busy, and the summary uses each configuration
 run. Work per CPU second (main process and workers) shows the parallel overhead whatever the
 load.
 
+A larger grid (the six variables at one more level) runs with one and two workers too: its
+fixed costs weigh less, as in a study's grid.
+
 Writes ``results/benchmarks/grid.md`` and ``grid.csv``. ``--quick``: 3 levels, one repeat, a
 4,096-design "large" grid, written under ``results/_scratch/benchmarks``.
 """
@@ -187,6 +190,32 @@ def _dask_lines(warm, best, large) -> list[str]:
     return out
 
 
+def _larger_lines(larger: pd.DataFrame) -> list[str]:
+    """The one- and two-worker runs of the larger grid: its speed-up against the target."""
+    best = larger.groupby("n_jobs")[["rate", "rate_evaluate", "rate_per_cpu_s"]].max()
+    speedup = best.loc[2, "rate"] / best.loc[1, "rate"]
+    first = larger.iloc[0]
+    out = ["", "## A larger grid", "",
+           f"The same six variables at one more level: {int(first['designs']):,} designs x "
+           f"{int(first['scenarios'])} scenarios, chunks of {int(first['chunk_size'])}; one and two loky workers "
+           f"alternating, {len(larger) // 2} time(s) each, the fastest run counting. The fixed costs of a run "
+           "(set-up, assembly, saving) are a smaller share of it than of the grid above.", "",
+           "| workers | rate (designs x scenarios / s) | per core | evaluation phase only | per CPU second |",
+           "|---:|---:|---:|---:|---:|"]
+    for n in (1, 2):
+        out.append(f"| {n} | {best.loc[n, 'rate']:.0f} | {best.loc[n, 'rate'] / n:.0f} | "
+                   f"{best.loc[n, 'rate_evaluate']:.0f} | {best.loc[n, 'rate_per_cpu_s']:.0f} |")
+    ok = "met" if speedup >= TARGET_SPEEDUP else "NOT met"
+    out += ["", f"- Speed-up one -> two workers: **{speedup:.2f}x**; target >= {TARGET_SPEEDUP}x: {ok}.",
+            "", "| run | workers | wall (s) | set-up (s) | evaluation (s) | assembly (s) | saving (s) | "
+            "other cores busy |", "|---|---:|---:|---:|---:|---:|---:|---:|"]
+    for _, r in larger.iterrows():
+        out.append(f"| {r['run']} | {r['backend']} x{r['n_jobs']} | {r['wall_s']:.2f} | {r['setup_s']:.2f} | "
+                   f"{r['evaluate_s']:.2f} | {r['assemble_s']:.2f} | {r['save_s']:.2f} | "
+                   f"{r['other_cores_busy']:.2f} |")
+    return out
+
+
 def default_out(quick: bool) -> Path:
     """The results folder: ``results/<name>``, or under ``results/_scratch/`` for ``--quick``, so
     that a quick run never overwrites the committed results."""
@@ -225,11 +254,19 @@ def main(argv=None) -> int:
                 row, table = _run(problem, levels, n_jobs, tmp / f"{key}-{rep}", f"repeat {rep + 1}", cl, fmt)
                 rows.append(row)
                 tables.setdefault(key, table)
+        # Fixed costs (set-up, assembly, saving: ~0.3 s) weigh on the 2.6 s grid above; the same
+        # six variables at one more level (46,656 designs) show the scaling of a study-size grid.
+        for rep in range(repeats):
+            for n_jobs in (1, 2):
+                row, _ = _run(problem, levels + 1, n_jobs, tmp / f"larger-{n_jobs}-{rep}", f"larger {rep + 1}")
+                rows.append(row)
         if client is not None:
             large = _large_run(problem, client, tmp / "large", args.large_levels or (4 if args.quick else 10))
     identical = all(tables[1].equals(t) for t in tables.values())
 
     df = pd.DataFrame(rows)
+    larger = df[df["run"].str.startswith("larger")]
+    df = df[~df["run"].str.startswith("larger")]
     warm = df[df["run"] != "cold-start"]
     loky = warm[(warm["backend"] != "dask") & (warm["table"] == "npz")]
     csv_rate = warm[warm["table"] == "csv"]["rate"].max()
@@ -243,7 +280,7 @@ def main(argv=None) -> int:
     startup = cold["wall_s"] - loky[loky["n_jobs"] == 2]["wall_s"].min()
 
     args.out.mkdir(parents=True, exist_ok=True)
-    df.to_csv(args.out / "grid.csv", index=False, float_format="%.6g")
+    pd.concat([df, larger]).to_csv(args.out / "grid.csv", index=False, float_format="%.6g")
     ok = lambda flag: "met" if flag else "NOT met"  # noqa: E731
     cmd = "python studies/benchmark_grid.py" + (" " + " ".join(sys.argv[1:]) if argv is None and sys.argv[1:] else "")
     rev = git_revision(ROOT)
@@ -295,6 +332,7 @@ def main(argv=None) -> int:
         lines.append(f"| {r['run']} | {r['backend']} x{r['n_jobs']} | {r['table']} | {r['wall_s']:.2f} | {r['rate']:.0f} | "
                      f"{r['rate_per_cpu_s']:.0f} | {r['other_cores_busy']:.2f} | "
                      f"{r['load1_before']:.2f} | {r['load1_after']:.2f} |")
+    lines += _larger_lines(larger)
     if client is not None or large is not None:
         lines += _dask_lines(warm, best, large)
     (args.out / "grid.md").write_text("\n".join(lines) + "\n")

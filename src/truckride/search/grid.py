@@ -477,6 +477,12 @@ def run_grid(problem: DesignProblem, out_dir, method: str = "full", levels=None,
         parts[i] = chunk_arrays(data)
         bar.update(1)
 
+    # Evaluated here, before the workers start, so that a kernel not yet compiled on this
+    # machine is compiled once, announced, and cached for the workers to load.
+    try:
+        baseline = problem.evaluate_batch(problem.baseline()[None]).iloc[0]
+    except ParameterError:  # a baseline outside the bounds has no row to compare with
+        baseline = None
     t1 = time.perf_counter()
     try:
         backend, workers = _execute(SharedProblem(problem), todo, n_workers, client, on_done,
@@ -489,10 +495,6 @@ def run_grid(problem: DesignProblem, out_dir, method: str = "full", levels=None,
     if not np.array_equal(table["design"].to_numpy(), np.arange(n)):
         raise ChunkMismatchError(f"the chunks in {chunk_dir} do not number designs 0..{n - 1}; "
                                  "pass restart=True to recompute them")
-    try:
-        baseline = problem.evaluate_batch(problem.baseline()[None]).iloc[0]
-    except ParameterError:  # a baseline outside the bounds has no row to compare with
-        baseline = None
     result = GridResult(problem=problem, table=table, baseline=baseline, method=method,
                         levels=level_counts(problem, levels), backend=backend, n_jobs=n_jobs,
                         workers=workers, chunk_size=chunk_size, chunks_evaluated=len(todo),

@@ -6,7 +6,8 @@ import pandas as pd
 import pytest
 
 from truckride.errors import ParameterError
-from truckride.search.tablefile import chunk_arrays, frame_bytes, frame_from_arrays, frame_from_bytes
+from truckride.search.tablefile import (TableAssembler, chunk_arrays, frame_bytes, frame_from_arrays,
+                                        frame_from_bytes)
 
 
 @pytest.fixture
@@ -60,10 +61,29 @@ def test_parts_join_in_row_order(table):
 
 def test_parts_with_other_columns_are_refused(table):
     parts = [chunk_arrays(frame_bytes(table)), chunk_arrays(frame_bytes(table.drop(columns="x")))]
-    with pytest.raises(ParameterError, match="chunk.*1.*other columns"):
+    with pytest.raises(ParameterError, match="chunk = 37: holds other columns"):
         frame_from_arrays(parts)
     with pytest.raises(ParameterError, match="at least one chunk"):
         frame_from_arrays([])
+
+
+def test_assembler_takes_chunks_in_any_order_and_refuses_gaps_and_overlaps(table):
+    """Chunks placed out of order give the table in row order; a missing chunk, one given
+    twice or one reaching past the end is refused by name, never a table with stale rows."""
+    parts = {lo: chunk_arrays(frame_bytes(table.iloc[lo:lo + 10])) for lo in range(0, len(table), 10)}
+    assembler = TableAssembler(len(table))
+    for lo in (30, 0, 20, 10):
+        assembler.add(lo, parts[lo])
+    pd.testing.assert_frame_equal(assembler.frame(), table, check_exact=True, check_dtype=False)
+    gap = TableAssembler(len(table))
+    for lo in (0, 10, 30):
+        gap.add(lo, parts[lo])
+    with pytest.raises(ParameterError, match="27 rows.*all 37 rows"):
+        gap.frame()
+    with pytest.raises(ParameterError, match="chunk = 10: gives rows 10..19.*already"):
+        gap.add(10, parts[10])
+    with pytest.raises(ParameterError, match="chunk = 30: gives rows 30..39 of a table of 37"):
+        TableAssembler(37).add(30, parts[0])
 
 
 def test_flipped_byte_fails_the_crc_check(table):

@@ -43,7 +43,7 @@ from truckride.problem.design import DesignProblem
 from truckride.errors import ParameterError, TruckrideError, unknown_name_error
 from truckride.search.nondominated import non_dominated
 # read_table is part of this module's interface: a grid's table is read back with it.
-from truckride.search.tablefile import (chunk_arrays, chunk_text, csv_text, frame_bytes, frame_from_arrays,  # noqa: F401
+from truckride.search.tablefile import (TableAssembler, chunk_arrays, chunk_text, csv_text, frame_bytes,  # noqa: F401
                                         frame_from_bytes, read_table, write_frame_npz, write_table_csv)
 from truckride.provenance import write_json, write_provenance
 from truckride.runlock import loky_config, write_text_atomic
@@ -458,12 +458,16 @@ def run_grid(problem: DesignProblem, out_dir, method: str = "full", levels=None,
     varied = designs["varied"].to_numpy() if method == "oat" else None
     n_chunks = manifest["n_chunks"]
     paths = [_chunk_path(chunk_dir, i) for i in range(n_chunks)]
-    parts: dict[int, dict[str, np.ndarray]] = {}
+    assembler = TableAssembler(n)
     todo = []
     for i, path in enumerate(paths):
         part = _read_chunk(path) if path.exists() else None
         if part is not None:
-            parts[i] = part
+            try:
+                assembler.add(i * chunk_size, part)
+            except ParameterError as exc:
+                raise ChunkMismatchError(f"{path} does not fit this grid ({exc}); "
+                                         "pass restart=True to recompute the chunks") from exc
         else:
             lo, hi = i * chunk_size, (i + 1) * chunk_size
             todo.append((i, lo, X[lo:hi], None if varied is None else varied[lo:hi]))
@@ -474,7 +478,7 @@ def run_grid(problem: DesignProblem, out_dir, method: str = "full", levels=None,
     def on_done(i, data):
         _write_bytes_atomic(data, paths[i])
         # Parsed from the same bytes as a resumed run reads from disk: identical tables either way.
-        parts[i] = chunk_arrays(data)
+        assembler.add(i * chunk_size, chunk_arrays(data))
         bar.update(1)
 
     # Evaluated here, before the workers start, so that a kernel not yet compiled on this
@@ -491,7 +495,12 @@ def run_grid(problem: DesignProblem, out_dir, method: str = "full", levels=None,
         bar.close()
     t2 = time.perf_counter()
 
-    table = frame_from_arrays([parts.pop(i) for i in range(n_chunks)])
+    try:
+        table = assembler.frame()
+    except ParameterError as exc:
+        raise ChunkMismatchError(f"the chunks in {chunk_dir} do not make the table ({exc}); "
+                                 "pass restart=True to recompute them") from exc
+    del assembler
     if not np.array_equal(table["design"].to_numpy(), np.arange(n)):
         raise ChunkMismatchError(f"the chunks in {chunk_dir} do not number designs 0..{n - 1}; "
                                  "pass restart=True to recompute them")

@@ -133,35 +133,87 @@ def _stored_npz_arrays(data: bytes) -> dict[str, np.ndarray]:
     return out
 
 
+class TableAssembler:
+    """A table of ``n_rows`` rows built from chunks (:func:`chunk_arrays`) that arrive in any order.
+
+    The float columns of each chunk are copied into one preallocated (columns, rows) array as
+    the chunk arrives, so the chunk's bytes can go at once: a grid's main process holds its
+    table once, not its chunks and the table besides (a table of 10^6 designs is 2 GB).
+
+    Parameters
+    ----------
+    n_rows : int
+    """
+
+    def __init__(self, n_rows: int):
+        self.n_rows = int(n_rows)
+        self._columns: list[str] | None = None
+        self._floats: list[str] | None = None
+        self._block: np.ndarray | None = None
+        self._others: dict[int, dict[str, np.ndarray]] = {}
+        self._rows = 0
+
+    def add(self, start: int, part: dict[str, np.ndarray]) -> None:
+        """Place a chunk's arrays at rows ``start`` onward.
+
+        Raises
+        ------
+        ParameterError
+            If the chunk holds other columns than the first one added, or rows outside the table.
+        """
+        columns, floats = part["columns"].tolist(), part["float_columns"].tolist()
+        if self._columns is None:
+            self._columns, self._floats = columns, floats
+            self._block = np.empty((len(floats), self.n_rows))
+        elif columns != self._columns or floats != self._floats:
+            raise ParameterError("chunk", start, f"holds other columns than the first chunk ({len(self._columns)} columns)")
+        block = part["floats"]
+        stop = start + block.shape[1]
+        if start < 0 or stop > self.n_rows or start in self._others:
+            raise ParameterError("chunk", start, f"gives rows {start}..{stop - 1} of a table of {self.n_rows} "
+                                 "rows, or rows already given")
+        self._block[:, start:stop] = block
+        self._others[start] = {k: v for k, v in part.items() if k.startswith("c") and k[1:].isdigit()}
+        self._rows += stop - start
+
+    def frame(self) -> pd.DataFrame:
+        """The table, its float columns one block (no copy), the others at their places.
+
+        Raises
+        ------
+        ParameterError
+            If chunks are missing.
+        """
+        if self._columns is None or self._rows != self.n_rows:
+            raise ParameterError("chunks", f"{self._rows} rows", f"must give all {self.n_rows} rows of the table")
+        # block is (columns, rows): its transpose is the (rows, columns) view pandas keeps as is.
+        df = pd.DataFrame(self._block.T, columns=self._floats, copy=False)
+        float_set = set(self._floats)
+        parts = [self._others[k] for k in sorted(self._others)]
+        for j, col in enumerate(self._columns):  # ascending, so each lands at its final position
+            if col in float_set:
+                continue
+            values = np.concatenate([p[f"c{j}"] for p in parts])
+            df.insert(j, col, values.astype(object) if values.dtype.kind == "U" else values)
+        return df
+
+
 def frame_from_arrays(parts: list[dict[str, np.ndarray]]) -> pd.DataFrame:
     """One table from the :func:`chunk_arrays` of consecutive chunks, rows in order.
-
-    The float columns are joined into one array first and become the DataFrame's single
-    float block without a further copy; the other columns are inserted at their places.
 
     Raises
     ------
     ParameterError
-        If the parts do not hold the same columns.
+        If the parts do not hold the same columns, or there are none.
     """
     if not parts:
         raise ParameterError("parts", 0, "must hold at least one chunk")
-    columns = parts[0]["columns"].tolist()
-    floats = parts[0]["float_columns"].tolist()
-    for k, part in enumerate(parts[1:], start=1):
-        if part["columns"].tolist() != columns or part["float_columns"].tolist() != floats:
-            raise ParameterError("chunk", k, f"holds other columns than the first chunk ({len(columns)} columns)")
-    float_set = set(floats)
-    # concatenate copies even one part: the table is writable, whatever views the parts are.
-    block = np.concatenate([p["floats"] for p in parts], axis=1)
-    # floats is (columns, rows): its transpose is the (rows, columns) view pandas keeps as is.
-    df = pd.DataFrame(block.T, columns=floats, copy=False)
-    for j, col in enumerate(columns):  # ascending, so each lands at its final position
-        if col in float_set:
-            continue
-        values = np.concatenate([p[f"c{j}"] for p in parts])
-        df.insert(j, col, values.astype(object) if values.dtype.kind == "U" else values)
-    return df
+    assembler = TableAssembler(sum(p["floats"].shape[1] for p in parts))
+    start = 0
+    for part in parts:
+        assembler.add(start, part)
+        start += part["floats"].shape[1]
+    return assembler.frame()
 
 
 def frame_from_bytes(data: bytes) -> pd.DataFrame:

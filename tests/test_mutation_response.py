@@ -366,9 +366,10 @@ def test_kernel_errors(model, monkeypatch):
     monkeypatch.setattr(kernel, "get", lambda r, n_speed=None: (lambda *args: 0))
     monkeypatch.setattr(kernel, "gradient", lambda: (lambda *args: 0))
     monkeypatch.setattr(kernel, "available", lambda: True)
-    err = _error(ev.mean_squares, [20.0], road, dk, dc)
-    assert err.field == "dk, dc" and err.value == f"design 0: {want}"
-    assert err.allowed == "make the dynamic stiffness singular at a grid frequency"
+    for _ in range(2):       # the second call takes the kept compiled call
+        err = _error(ev.mean_squares, [20.0], road, dk, dc)
+        assert err.field == "dk, dc" and err.value == f"design 0: {want}"
+        assert err.allowed == "make the dynamic stiffness singular at a grid frequency"
     err = _error(ev.mean_squares_gradient, [20.0], road, dk[0], dc[0])
     assert err.field == "dk, dc" and err.value == want
     assert err.allowed == f"make the dynamic stiffness singular at {SMALL.f[0]:.4g} Hz"

@@ -448,6 +448,53 @@ def test_design_arrays_and_lists_give_the_same_numbers(model):
         ev.mean_squares([SPEED], road, dk, dc[:2])
 
 
+@needs_numba
+def test_kept_compiled_calls_follow_their_arguments(model):
+    """The compiled calls kept per speeds, roads, weighting and kernel: each call after the first,
+    on the same evaluator, gives the NumPy reference of its own arguments (1e-12), whichever of
+    them changed and in whichever form the speeds come (list, tuple, array, number)."""
+    ev = RideEvaluator(model, design_elements=DESIGN_ELEMENTS)
+    rng = np.random.default_rng(7)
+    dk, dc = ev.k0 * rng.uniform(-0.5, 1, (2, 6)), ev.c0 * rng.uniform(-0.5, 1, (2, 6))
+    smooth, rough = get_road("smooth-highway"), get_road("rough-runway")
+    # (speeds, roads, weighting, kernel, whether the numbers are those of the call before)
+    calls = [([SPEED], [smooth], "Wk", None, False), ([SPEED], [smooth], "Wk", None, True),
+             ([25.0], [smooth], "Wk", None, False), (np.array([SPEED]), [smooth], "Wk", None, False),
+             (np.array([25.0]), [smooth], "Wk", None, False), ((25.0,), [rough], "Wk", None, False),
+             ((25.0,), [rough], "Wd", None, False), (25.0, [rough], "Wd", None, True),
+             (25, (rough,), "Wd", "loop", True),
+             ([SPEED, 25.0], [smooth, rough], "Wk", "compiled", False), ([SPEED], [smooth], "Wk", None, False)]
+    last = None
+    for speeds, roads, weighting, name, same in calls:
+        for design in (slice(0, 1), slice(0, 2), slice(1, 2)):
+            got = ev.mean_squares(speeds, roads, dk[design], dc[design], weighting=weighting, kernel=name)
+            ref = ev.mean_squares(speeds, roads, dk[design], dc[design], weighting=weighting, kernel="numpy")
+            for a, b in zip(got, ref):
+                np.testing.assert_allclose(a, b, rtol=1e-12, atol=0)
+        if last is not None:
+            agree = all(a.shape == b.shape and np.allclose(a, b, rtol=1e-12, atol=0) for a, b in zip(got, last))
+            assert agree is same, (speeds, roads, weighting, name)
+        last = got
+
+
+@needs_numba
+def test_kept_compiled_call_still_checks_the_design(model):
+    """After a compiled call is kept, a design of the wrong shape is still refused by name, and
+    lists, a transposed copy and integers give the numbers of the float64 array."""
+    ev = RideEvaluator(model, design_elements=DESIGN_ELEMENTS)
+    road = [get_road("smooth-highway")]
+    dk, dc = np.round(ev.k0 * 0.3)[None], np.round(ev.c0 * -0.2)[None]
+    want = ev.mean_squares([SPEED], road, dk, dc)
+    for k, c in ((dk.tolist(), dc.tolist()), (np.asfortranarray(np.vstack([dk, dk]).T).T[:1], dc),
+                 (dk.astype(int), dc.astype(int)), (dk[0], dc[0])):
+        for a, b in zip(ev.mean_squares([SPEED], road, k, c), want):
+            np.testing.assert_array_equal(a, b)
+    for k, c in ((dk[:, :5], dc[:, :5]), (dk, np.vstack([dc, dc])), (dk.T, dc.T)):
+        with pytest.raises(ParameterError, match="dk, dc") as err:
+            ev.mean_squares([SPEED], road, k, c)
+        assert err.value.value == (np.atleast_2d(k).shape, np.atleast_2d(c).shape)
+
+
 def test_unknown_kernel(model):
     ev = RideEvaluator(model, design_elements=["seat"])
     with pytest.raises(ParameterError, match="kernel.*compiled"):

@@ -277,6 +277,25 @@ def naive_transfer(model: RideModel, f: np.ndarray, speed: float,
     return out
 
 
+_FLOAT = np.dtype(np.float64)
+
+
+def _call_key(speeds, roads, weighting, kernel):
+    """Key of a call's arguments but the design in ``RideEvaluator._calls`` (None where they are
+    not a list, tuple, array or number; it may be unhashable). A hit needs arguments equal to a
+    checked call's, and equal speeds convert to the same floats."""
+    t = type(speeds)
+    if t is list or t is tuple:
+        speeds = tuple(speeds)
+    elif t is np.ndarray:
+        speeds = (speeds.dtype.str, speeds.shape, speeds.tobytes())
+    elif t is not float and t is not int:
+        return None
+    if type(roads) is not list and type(roads) is not tuple:
+        return None
+    return speeds, tuple(roads), weighting, kernel
+
+
 class RideEvaluator:
     """Fast repeated evaluation of one vehicle and variations of some elements' k and c.
 
@@ -337,6 +356,8 @@ class RideEvaluator:
         self._Eri = _split(np.moveaxis(self._E, 0, -1))                              # (n_out, r, nf)
         self._acc_col = np.where(self._acc, np.cumsum(self._acc) - 1, -1).astype(np.int64)
         self._n_acc = int(self._acc.sum())
+        self._r = len(self.design_index)
+        self._calls: dict = {}    # compiled calls by speeds, roads, weighting and kernel; small
 
     @property
     def n_outputs(self) -> int:
@@ -361,7 +382,7 @@ class RideEvaluator:
     def _transfer(self, speeds: np.ndarray, dk: np.ndarray | None, dc: np.ndarray | None) -> np.ndarray:
         """Transfer functions laid out (n_design, nf, n_out, n_speed) for fast reductions."""
         Y0, P0 = self._base_response(speeds)
-        r = len(self.design_index)
+        r = self._r
         if r == 0 or dk is None:
             n_design = 1 if dk is None else dk.shape[0]
             return np.broadcast_to(Y0, (n_design,) + Y0.shape)
@@ -372,12 +393,14 @@ class RideEvaluator:
         return Y0[None] - self._E[None] @ y
 
     def _check_design(self, dk, dc):
-        r = len(self.design_index)
+        r = self._r
         if dk is None and dc is None:
             return None, None
-        if (type(dk) is np.ndarray and type(dc) is np.ndarray and dk.dtype == dc.dtype == np.float64
+        # The usual call, checked without copies. ``dtype is`` (measured 0.15 us a test against
+        # 0.42 for the chained ``==``) sends a non-native float64 to the general path below.
+        if (type(dk) is np.ndarray and type(dc) is np.ndarray and dk.dtype is _FLOAT and dc.dtype is _FLOAT
                 and dk.ndim == 2 and dk.shape == dc.shape and dk.shape[1] == r):
-            return dk, dc          # the usual call, checked without copies
+            return dk, dc
         dk = np.atleast_2d(np.zeros((1, r)) if dk is None else np.asarray(dk, dtype=float))
         dc = np.atleast_2d(np.zeros_like(dk) if dc is None else np.asarray(dc, dtype=float))
         if dk.shape != dc.shape or dk.shape[1] != r:
@@ -451,13 +474,32 @@ class RideEvaluator:
             |W|^2-weighted mean squares of the acceleration outputs ((m/s^2)^2), ISO 2631-1
             clause 6.4.2; ``acceleration_labels`` names their columns.
         """
+        key = None
+        if dk is not None:
+            # A compiled call already made with these speeds, roads, weighting and kernel: its
+            # kernel and checked arguments are kept (``_calls``), only the design is checked. Measured
+            # on one design (r = 6, 200 frequencies), the general path below costs 10-14 us of
+            # Python before the kernel's 60-65 us.
+            key = _call_key(speeds, roads, weighting, kernel)
+            try:
+                call = self._calls.get(key)
+            except TypeError:  # an unhashable argument (e.g. an array among the speeds)
+                call = key = None
+            if call is not None:
+                dk, dc = self._check_design(dk, dc)
+                return self._run_compiled(call, dk, dc)
         speeds = np.atleast_1d(np.asarray(speeds, dtype=float))
         dk, dc = self._check_design(dk, dc)
         if weighting not in self._w2:
             raise unknown_name_error("weighting", weighting, tuple(self._w2))
-        compiled = self._use_compiled(kernel, len(self.design_index), len(speeds))
-        if compiled is not None and dk is not None and len(self.design_index):
-            return self._mean_squares_compiled(compiled, speeds, roads, dk, dc, weighting)
+        compiled = self._use_compiled(kernel, self._r, len(speeds))
+        if compiled is not None and dk is not None and self._r:
+            call = self._compiled_call(compiled, speeds, roads, weighting)
+            if key is not None:
+                if len(self._calls) > 64:
+                    self._calls.clear()
+                self._calls[key] = call
+            return self._run_compiled(call, dk, dc)
         q = self.road_weights(roads, speeds)                                          # (ns, nf, nr)
         qw = q * self._w2[weighting][None, :, None]
         n_design = 1 if dk is None else dk.shape[0]
@@ -499,23 +541,21 @@ class RideEvaluator:
                                  np.ascontiguousarray(np.swapaxes(qw, 1, 2)))
         return self._q_memo[key]
 
-    def _mean_squares_compiled(self, compiled, speeds, roads, dk, dc, weighting):
-        # The kernel's arguments but the designs, kept per speeds, roads and weighting: an NLP
-        # or a single-design call repeats them, and looking them up piece by piece costs more
-        # than the kernel's own work on a small problem.
-        key = (speeds.tobytes(), tuple(roads), weighting, "kernel arguments")
-        fixed = self._q_memo.get(key)
-        if fixed is None:
-            self._base_response(speeds)
-            _, _, (Y0r, Y0i), (P0r, P0i) = self._memo[speeds.tobytes()]
-            q, qw = self._road_weights_split(roads, speeds, weighting)
-            fixed = (self._w, *self._Gri, *self._Eri, Y0r, Y0i, P0r, P0i, q, qw, self._acc_col)
-            if len(self._q_memo) > 64:
-                self._q_memo.clear()
-            self._q_memo[key] = fixed
+    def _compiled_call(self, compiled, speeds, roads, weighting):
+        """The kernel and its arguments but the designs and outputs, for ``_run_compiled``."""
+        self._base_response(speeds)
+        _, _, (Y0r, Y0i), (P0r, P0i) = self._memo[speeds.tobytes()]
+        q, qw = self._road_weights_split(roads, speeds, weighting)
+        fixed = (self._w, *self._Gri, *self._Eri, Y0r, Y0i, P0r, P0i, q, qw, self._acc_col)
+        n_speed, n_road = len(speeds), len(roads)
+        return compiled, fixed, (n_speed, n_road, len(self.specs)), (n_speed, n_road, self._n_acc)
+
+    def _run_compiled(self, call, dk, dc):
+        """Mean squares of the checked designs (dk, dc) by a call of ``_compiled_call``."""
+        compiled, fixed, ms_shape, msw_shape = call
         nd = dk.shape[0]
-        ms = np.empty((nd, len(speeds), len(roads), self.n_outputs))
-        msw = np.empty((nd, len(speeds), len(roads), self._n_acc))
+        ms = np.empty((nd, *ms_shape))
+        msw = np.empty((nd, *msw_shape))
         i = compiled(*fixed, np.ascontiguousarray(dk), np.ascontiguousarray(dc), ms, msw)
         if i >= 0:
             raise ParameterError("dk, dc", f"design {i}: dk={dk[i].tolist()}, dc={dc[i].tolist()}",

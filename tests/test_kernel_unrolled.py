@@ -108,3 +108,41 @@ def test_cache_folder(tmp_path, monkeypatch):
     files = list((tmp_path / "kernels").glob("truckride_ms_r1_s2_*.py"))
     assert len(files) == 1
     assert files[0].read_text() == kernel_unrolled.source(1, 2)
+
+
+def test_kept_y_arrays_follow_the_designs(monkeypatch):
+    """The y arrays the kernel keeps per thread and shape: calls of changing size and designs
+    on one evaluator, from one thread and from two at once, each give the NumPy reference of
+    their own designs (1e-12), also when fewer shapes are kept than the calls use; a changed
+    design changes the numbers."""
+    import threading
+
+    model = RideModel(Vehicle.reference())
+    ev = RideEvaluator(model, design_elements=["seat", "cab.front_mount"])
+    rng = np.random.default_rng(4)
+    n = 2 * kernel_unrolled.DESIGN_BLOCK + 3
+    dk = ev.k0 * (np.exp(rng.uniform(-1.4, 1.4, (n, 2))) - 1)
+    dc = ev.c0 * (np.exp(rng.uniform(-1.4, 1.4, (n, 2))) - 1)
+    road = [get_road("rough-runway")]
+    ref = ev.mean_squares([20.0], road, dk, dc, kernel="numpy")
+    blocks = [slice(0, 1), slice(1, 2), slice(0, n), slice(2, 5), slice(3, 4), slice(5, 5 + kernel_unrolled.DESIGN_BLOCK)]
+
+    def check(failures):
+        for b in blocks:
+            got = ev.mean_squares([20.0], road, dk[b], dc[b])
+            for a, want in zip(got, ref):
+                if not np.allclose(a, want[b], rtol=1e-12, atol=0):
+                    failures.append(b)
+
+    for kept in (kernel_unrolled._KEPT_SHAPES, 1):
+        monkeypatch.setattr(kernel_unrolled, "_KEPT_SHAPES", kept)
+        failures = []
+        check(failures)
+        threads = [threading.Thread(target=check, args=(failures,)) for _ in range(2)]
+        for t in threads:
+            t.start()
+        for t in threads:
+            t.join()
+        assert failures == []
+    first, second = ev.mean_squares([20.0], road, dk[:1], dc[:1]), ev.mean_squares([20.0], road, dk[1:2], dc[1:2])
+    assert not np.allclose(first[0], second[0], rtol=1e-6, atol=0)

@@ -41,6 +41,7 @@ import logging
 import os
 import sys
 import tempfile
+import threading
 from pathlib import Path
 
 import numpy as np
@@ -67,6 +68,8 @@ DESIGN_BLOCK = 32
 #: Raised LLVM limits: run-time overlap checks per loop (defaults 8 and 128) and pointer groups.
 _LLVM_OPTIONS = ("-runtime-memory-check-threshold=4096", "-vectorize-memory-check-threshold=100000",
                  "-memory-check-merge-threshold=4096")
+#: Shapes of y kept per thread and kernel (one design and a full block are the usual two).
+_KEPT_SHAPES = 4
 _KERNELS: dict = {}
 _LLVM_CONFIGURED = False
 
@@ -148,14 +151,30 @@ def _load(r: int, n_speed: int):
 
 def _kernel(solve, outputs, r: int, n_speed: int):
     """The two compiled steps as one kernel with the arguments of :mod:`truckride.physics.kernel`'s,
-    run over blocks of ``DESIGN_BLOCK`` designs (their y stays in the caches)."""
+    run over blocks of ``DESIGN_BLOCK`` designs (their y stays in the caches).
+
+    The y arrays are kept per thread and shape (threads may share the kernel; numba releases
+    the GIL): measured, allocating the two 10 kB arrays of one design cost 3 us of a 70 us call,
+    and the two 0.3 MB arrays of a full block go to mmap, about 30 us.
+    """
+    scratch = threading.local()
+
+    def y_arrays(n, nf):
+        kept = getattr(scratch, "y", None)
+        if kept is None:
+            kept = scratch.y = {}
+        y = kept.get((n, nf))
+        if y is None:
+            if len(kept) >= _KEPT_SHAPES:
+                kept.clear()
+            y = kept[n, nf] = np.empty((n, n_speed, r, nf)), np.empty((n, n_speed, r, nf))
+        return y
 
     def mean_squares(w, Gr, Gi, Er, Ei, Y0r, Y0i, P0r, P0i, q, qw, acc, dk, dc, ms, msw):
         nd, nf = dk.shape[0], w.shape[0]
         if dk.shape[1] != r or Y0r.shape[0] != n_speed:
             raise ValueError(f"dk, Y0: the kernel was generated for r = {r} and {n_speed} speed(s)")
-        yr = np.empty((min(nd, DESIGN_BLOCK), n_speed, r, nf))
-        yi = np.empty_like(yr)
+        yr, yi = y_arrays(min(nd, DESIGN_BLOCK), nf)
         if nd <= DESIGN_BLOCK:
             # One block: the arrays as they are. Their eight views cost numba's dispatch about
             # 12 us more, measured side by side on one design (0.10 against 0.11 ms per call).

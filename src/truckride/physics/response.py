@@ -473,6 +473,11 @@ class RideEvaluator:
         msw : ndarray (n_design, n_speed, n_road, n_acc)
             |W|^2-weighted mean squares of the acceleration outputs ((m/s^2)^2), ISO 2631-1
             clause 6.4.2; ``acceleration_labels`` names their columns.
+
+        Notes
+        -----
+        A compiled call keeps its kernel and arguments (all but the designs) by speeds, roads,
+        weighting and kernel: a repeated call with equal ones checks only the designs.
         """
         key = None
         if dk is not None:

@@ -460,7 +460,8 @@ def test_kept_compiled_calls_follow_their_arguments(model):
     # (speeds, roads, weighting, kernel, whether the numbers are those of the call before)
     calls = [([SPEED], [smooth], "Wk", None, False), ([SPEED], [smooth], "Wk", None, True),
              ([25.0], [smooth], "Wk", None, False), (np.array([SPEED]), [smooth], "Wk", None, False),
-             (np.array([25.0]), [smooth], "Wk", None, False), ((25.0,), [rough], "Wk", None, False),
+             (np.array([25.0]), [smooth], "Wk", None, False), (np.array([25.0], dtype=object), [smooth], "Wk", None, True),
+             ((25.0,), [rough], "Wk", None, False),
              ((25.0,), [rough], "Wd", None, False), (25.0, [rough], "Wd", None, True),
              (25, (rough,), "Wd", "loop", True),
              ([SPEED, 25.0], [smooth, rough], "Wk", "compiled", False), ([SPEED], [smooth], "Wk", None, False)]

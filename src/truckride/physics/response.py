@@ -282,12 +282,12 @@ _FLOAT = np.dtype(np.float64)
 
 def _call_key(speeds, roads, weighting, kernel):
     """Key of a call's arguments but the design in ``RideEvaluator._calls`` (None where they are
-    not a list, tuple, array or number; it may be unhashable). A hit needs arguments equal to a
+    not a list, tuple, numeric array or number; it may be unhashable). A hit needs arguments equal to a
     checked call's, and equal speeds convert to the same floats."""
     t = type(speeds)
     if t is list or t is tuple:
         speeds = tuple(speeds)
-    elif t is np.ndarray:
+    elif t is np.ndarray and speeds.dtype.kind in "biuf":  # an object array's bytes are addresses
         speeds = (speeds.dtype.str, speeds.shape, speeds.tobytes())
     elif t is not float and t is not int:
         return None

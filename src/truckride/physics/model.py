@@ -442,7 +442,12 @@ def point_heights(vehicle: Vehicle, X, reference: Vehicle, X_ref) -> tuple[dict,
     """Heights of the :func:`height_points` (m) for displacements ``X`` (n_dof,) or
     (n_design, n_dof): the reference's design height plus the point's motion from the
     reference state. Returns (heights by point, x by point)."""
-    here, there = height_points(vehicle), height_points(reference)
+    return heights_at(height_points(vehicle), height_points(reference), X, X_ref)
+
+
+def heights_at(here: dict, there: dict, X, X_ref) -> tuple[dict, dict]:
+    """:func:`point_heights` from the :func:`height_points` of the vehicle (``here``) and of
+    the reference (``there``), for a caller that keeps them (they depend on the vehicles only)."""
     X = np.asarray(X)
     heights = {name: there[name][2] + X @ row - there[name][0] @ X_ref for name, (row, _, _) in here.items()}
     return heights, {name: x for name, (_, x, _) in here.items()}

@@ -24,8 +24,8 @@ from truckride.errors import ParameterError, unknown_name_error
 from truckride.problem.limits import LimitSet, limit_set
 from truckride.problem.margins import (Margin, StaticView, Views, build_catalogue, check_upper_bounds,
                                        is_feasible)
-from truckride.physics.model import (GRAVITY, RideModel, StaticsUpdate, attitude, point_heights,
-                                     solve_statics, static_offset)
+from truckride.physics.model import (GRAVITY, RideModel, StaticsUpdate, attitude, height_points, heights_at,
+                                     point_heights, solve_statics, static_offset)
 from truckride.physics.response import (ACCELERATION, STROKE, TYRE_FORCE, FrequencyGrid, RideEvaluator,
                                         output_locations, output_specs)
 from truckride.physics.road import RoadPSD, custom_road, get_road
@@ -652,7 +652,9 @@ class DesignProblem:
         margins: dict[str, np.ndarray] = {}
         for m in catalogue:
             value = m.margin(Views(static, sigma.get(m.scenario.label) if m.scenario is not None else None, aw))
-            value = np.broadcast_to(np.asarray(value, dtype=float), (nd,))
+            value = np.asarray(value, dtype=float)
+            if value.shape != (nd,):  # a constant margin; broadcast_to costs 15 us, most need none
+                value = np.broadcast_to(value, (nd,))
             margins[m.name] = np.minimum(margins[m.name], value) if m.name in margins else value
             if m.scenario is not None:
                 cols[f"scenario_margin.{m.label}"] = value
@@ -722,7 +724,14 @@ class DesignProblem:
             vehicles = [m.vehicle for m in models]
         offset = static_offset(table, disp @ table.D.T, self._reference_extension(load_case))
         ref, X_ref = self.reference_state
-        if len(vehicles) == 1:
+        if self.element_rates_only:
+            # The base vehicle's points, the same for every design: kept (building them is 5 ms,
+            # a third of a one-design evaluate_batch, measured).
+            pkey = ("height_points", load_case)
+            if pkey not in self._cache:
+                self._cache[pkey] = (height_points(vehicles[0]), height_points(ref.vehicle))
+            heights, xs = heights_at(*self._cache[pkey], disp, X_ref)
+        elif len(vehicles) == 1:
             heights, xs = point_heights(vehicles[0], disp, ref.vehicle, X_ref)
         else:                                   # positions may move with the design
             per = [point_heights(v, d, ref.vehicle, X_ref) for v, d in zip(vehicles, disp)]

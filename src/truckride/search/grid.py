@@ -218,7 +218,8 @@ def evaluate_chunk(problem, start: int, X: np.ndarray) -> pd.DataFrame:
     return df
 
 
-def chunk_bytes(problem, start: int, X: np.ndarray, varied=None, csv_rows: bool = False) -> tuple[int, bytes]:
+def chunk_bytes(problem, start: int, X: np.ndarray, varied=None, csv_rows: bool = False,
+                path: str | None = None) -> tuple[int, bytes | None]:
     """:func:`evaluate_chunk` as the bytes of its chunk file (``.npz``), with its ``start``.
 
     Binary columns cost a memory copy to write and read; the bytes also travel to a remote
@@ -232,11 +233,19 @@ def chunk_bytes(problem, start: int, X: np.ndarray, varied=None, csv_rows: bool 
         Also store the chunk's rows as ``table.csv`` text (:func:`csv_text`): formatting
         floats as text costs several times more than evaluating them, so it is done here, in
         parallel, and ``GridResult.save`` only joins the texts.
+    path : str, optional
+        Write the bytes to this chunk file (atomically) and return None in their place: a local
+        worker shares the main process's disk, and the main process then reads the file from
+        the page cache instead of receiving the bytes through a pipe and writing them itself.
     """
     df = evaluate_chunk(problem, start, X)
     if varied is not None:
         df.insert(1, "varied", list(varied))
-    return start, frame_bytes(df, csv_text(df, header=False) if csv_rows else None)
+    data = frame_bytes(df, csv_text(df, header=False) if csv_rows else None)
+    if path is None:
+        return start, data
+    _write_bytes_atomic(data, Path(path))
+    return start, None
 
 
 def saved_table_format(fmt: str, n_designs: int) -> str:
@@ -363,9 +372,13 @@ def _dask_client(client):
     return client
 
 
-def _execute(shared: SharedProblem, todo: list, n_jobs: int, client, on_done, csv_rows: bool = False
-             ) -> tuple[str, int]:
-    """Evaluate chunks ``(index, start, X, varied)``, calling ``on_done(index, data)`` as each ends."""
+def _execute(shared: SharedProblem, todo: list, n_jobs: int, client, on_done, csv_rows: bool = False,
+             paths: list[Path] | None = None) -> tuple[str, int]:
+    """Evaluate chunks ``(index, start, X, varied)``, calling ``on_done(index, data)`` as each ends.
+
+    Local worker processes write their chunk files themselves (``paths``, by index) and pass
+    None as ``data``; this process and dask's workers (which may not share its disk) pass the
+    bytes."""
     if client is not None:
         backend, config = "dask", {"client": client, "scatter": [shared]}
         workers = sum(client.ncores().values())
@@ -378,9 +391,11 @@ def _execute(shared: SharedProblem, todo: list, n_jobs: int, client, on_done, cs
     if not todo:
         return backend, workers
     index = {start: i for i, start, _, _ in todo}
+    local = backend == "loky" and paths is not None
     with joblib.parallel_config(backend=backend, n_jobs=n_jobs, **config):
         parallel = joblib.Parallel(return_as="generator_unordered", batch_size=1)
-        tasks = (joblib.delayed(chunk_bytes)(shared, start, X, varied, csv_rows) for _, start, X, varied in todo)
+        tasks = (joblib.delayed(chunk_bytes)(shared, start, X, varied, csv_rows, str(paths[i]) if local else None)
+                 for i, start, X, varied in todo)
         for start, data in parallel(tasks):
             on_done(index[start], data)
     return backend, workers
@@ -476,7 +491,10 @@ def run_grid(problem: DesignProblem, out_dir, method: str = "full", levels=None,
                disable=not progress)
 
     def on_done(i, data):
-        _write_bytes_atomic(data, paths[i])
+        if data is None:  # a local worker wrote the file
+            data = paths[i].read_bytes()
+        else:
+            _write_bytes_atomic(data, paths[i])
         # Parsed from the same bytes as a resumed run reads from disk: identical tables either way.
         assembler.add(i * chunk_size, chunk_arrays(data))
         bar.update(1)
@@ -490,7 +508,7 @@ def run_grid(problem: DesignProblem, out_dir, method: str = "full", levels=None,
     t1 = time.perf_counter()
     try:
         backend, workers = _execute(SharedProblem(problem), todo, n_workers, client, on_done,
-                                    csv_rows=saved_table_format(table_format, n) == "csv")
+                                    csv_rows=saved_table_format(table_format, n) == "csv", paths=paths)
     finally:
         bar.close()
     t2 = time.perf_counter()

@@ -205,6 +205,24 @@ def test_dask_cluster_loky_and_sequential_give_identical_tables(problem, full, t
         pd.testing.assert_frame_equal(res.table, seq.table, check_exact=True)
 
 
+def test_local_workers_write_chunk_files_that_resume_exactly(problem, tmp_path):
+    """Loky workers write their own chunk files: every chunk is there afterwards, whole (no
+    temporary file left), byte for byte what this process writes for the same chunk, and a
+    second run reads them all back to the same table."""
+    loky = run_grid(problem, tmp_path / "loky", n_jobs=2, chunk_size=4, progress=False)
+    seq = run_grid(problem, tmp_path / "seq", n_jobs=1, chunk_size=4, progress=False)
+    names = sorted(p.name for p in (tmp_path / "loky" / "chunks").iterdir())
+    assert names == sorted(p.name for p in (tmp_path / "seq" / "chunks").iterdir())
+    assert len([n for n in names if n.endswith(".npz")]) == 5 and not any(n.endswith(".tmp") for n in names)
+    for name in names:
+        if name.endswith(".npz"):
+            assert (tmp_path / "loky" / "chunks" / name).read_bytes() == (tmp_path / "seq" / "chunks" / name).read_bytes()
+    again = run_grid(problem, tmp_path / "loky", n_jobs=2, chunk_size=4, progress=False)
+    assert again.chunks_evaluated == 0 and again.chunks_skipped == 5
+    pd.testing.assert_frame_equal(again.table, loky.table, check_exact=True)
+    pd.testing.assert_frame_equal(loky.table, seq.table, check_exact=True)
+
+
 KILL_SCRIPT = """
 import json, sys, time
 from truckride.problem.design import DesignProblem

@@ -177,9 +177,9 @@ def _kernel(solve, outputs, r: int, n_speed: int):
             raise ValueError(f"dk, Y0: the kernel was generated for r = {r} and {n_speed} speed(s)")
         yr, yi = y_arrays(min(nd, DESIGN_BLOCK), nf)
         if nd <= DESIGN_BLOCK:
-            # One block: the arrays as they are, without the loop's eight slices (views cost a
-            # few us each way, a one-design call's overhead; the dispatch itself differs little:
-            # 1.74 against 1.85 us for a no-op with and without views, measured).
+            # One block: the arrays as they are, without the loop's eight slices. Measured with
+            # the slices, a one-design call took 0.11 ms against 0.10; a no-op call's dispatch
+            # differs by only 0.1 us (1.74 against 1.85 us), so the slicing is the cost.
             singular = solve(w, Gr, Gi, P0r, P0i, dk, dc, yr, yi)
             if singular < 0:
                 outputs(Er, Ei, Y0r, Y0i, q, qw, acc, yr, yi, ms, msw)

@@ -5,8 +5,11 @@ contract (truckride.report module docstring), not outputs of the model, so the r
 tested apart from the search.
 """
 import json
+import os
 import re
 import shutil
+import subprocess
+import sys
 
 import numpy as np
 import pandas as pd
@@ -367,3 +370,25 @@ def test_front_quantities_within_evaluator_accuracy():
             worst[q] = max(worst[q], abs(a[q] / b[q] - 1))
     for q, err in worst.items():
         assert err < EVALUATOR_ACCURACY[q], (q, err)
+
+
+MARGIN_ORDER_SCRIPT = """
+from truckride.report.sections import section_margins
+m = {"margin.travel.seat.rebound": 0.5, "margin.travel.seat.bump": 0.5, "margin.axle_load.steer": 0.1,
+     "margin.ride_height.coupling.low": 0.5, "margin.tyre_contact.steer": 0.5}
+data = {"study": {"baseline": {"x": {}, "metrics": m}, "chosen": {"x": {}, "metrics": m}}}
+s, _ = section_margins(data)
+table = [b for b in s.blocks if isinstance(b, tuple) and b[0] == "details"][0][2][0]
+print(",".join(r[0] for r in table.rows))
+"""
+
+
+def test_margin_table_order_of_ties_does_not_depend_on_the_hash_seed():
+    """Equal margins keep the order the figure gives them, in every process: sorting a set of
+    names instead put them in an order that changed with Python's hash seed, so two runs of the
+    same study wrote different reports."""
+    orders = {subprocess.run([sys.executable, "-c", MARGIN_ORDER_SCRIPT], capture_output=True, text=True,
+                             env={**os.environ, "PYTHONHASHSEED": str(seed)}, check=True).stdout.strip()
+              for seed in range(6)}
+    assert orders == {"axle_load.steer,travel.seat.rebound,travel.seat.bump,ride_height.coupling.low,"
+                      "tyre_contact.steer"}

@@ -343,7 +343,9 @@ def section_margins(data) -> tuple[Section, list[Figure]]:
     fig = fig_margins(base, chosen)
     s.figure(fig)
     mb, mc = margins_of(base), margins_of(chosen)
-    names = sorted(set(mb) | set(mc), key=lambda n: min(mc.get(n, np.inf), mb.get(n, np.inf)))
+    # Ties in the order the figure gives them (dict order): a set's order of strings changes
+    # from one process to the next with Python's hash seed.
+    names = sorted(dict.fromkeys([*mc, *mb]), key=lambda n: min(mc.get(n, np.inf), mb.get(n, np.inf)))
     s.details(f"All {len(names)} margins", [Table(["constraint", "baseline margin", "chosen margin"],
                                                   [[n, mb.get(n), mc.get(n)] for n in names])])
     return s, [fig] if fig else []

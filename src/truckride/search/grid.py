@@ -44,7 +44,7 @@ from truckride.errors import ParameterError, TruckrideError, unknown_name_error
 from truckride.search.nondominated import non_dominated
 # read_table is part of this module's interface: a grid's table is read back with it.
 from truckride.search.tablefile import (TableAssembler, chunk_arrays, chunk_text, csv_text, frame_bytes,  # noqa: F401
-                                        frame_from_bytes, read_table, write_frame_npz, write_table_csv)
+                                        read_table, write_frame_npz, write_table_csv)
 from truckride.provenance import write_json, write_provenance
 from truckride.runlock import loky_config, write_text_atomic
 

@@ -90,10 +90,10 @@ def chunk_text(data: bytes) -> str | None:
 def chunk_arrays(data: bytes) -> dict[str, np.ndarray]:
     """The arrays of :func:`frame_bytes`' bytes, by name, without building a DataFrame.
 
-    A grid keeps its chunks as these arrays and builds one DataFrame from all of them
-    (:func:`frame_from_arrays`): building one per chunk cost three times the reading (9 of
-    13 ms for a chunk of 977 designs x 243 columns, measured). The arrays are read-only views
-    of ``data`` (see :func:`_stored_npz_arrays`).
+    A grid places each chunk's arrays into one table (:class:`TableAssembler`) and builds one
+    DataFrame at the end: building one per chunk cost three times the reading (9 of 13 ms for
+    a chunk of 977 designs x 243 columns, measured). The arrays are read-only views of
+    ``data`` (see :func:`_stored_npz_arrays`).
     """
     return {name: a for name, a in _stored_npz_arrays(data).items() if name != "csv"}
 

@@ -45,3 +45,7 @@ def unknown_name_error(field: str, name: str, choices: Iterable[str]) -> Paramet
     choices = sorted(choices)
     shown = ", ".join(choices) if len(choices) <= 30 else ", ".join(choices[:30]) + ", ..."
     return ParameterError(field, name, f"unknown name{closest(name, choices)}; valid names: {shown}")
+
+
+class ConvergenceError(TruckrideError, RuntimeError):
+    """An iterative solution (e.g. the equivalent friction damping's fixed point) did not converge."""

@@ -308,13 +308,16 @@ class RideEvaluator:
     design_elements : sequence of str
         Names of elements (``model.table.names``) whose stiffness and damping will vary.
         Tyres are excluded: they also drive the road input.
+    extra_outputs : sequence of OutputSpec, optional
+        Outputs after the standard ones (``output_specs``), in this order (e.g. the stroke
+        velocities that :mod:`truckride.physics.equivalent` linearises friction on).
     """
 
     def __init__(self, model: RideModel, frequencies: FrequencyGrid | None = None,
-                 design_elements: tuple[str, ...] | list[str] = ()):
+                 design_elements: tuple[str, ...] | list[str] = (), extra_outputs=()):
         self.model = model
         self.frequencies = FrequencyGrid() if frequencies is None else frequencies
-        self.specs = output_specs(model)
+        self.specs = output_specs(model) + list(extra_outputs)
         self.labels = [o.label for o in self.specs]
         table = model.table
         idx = []

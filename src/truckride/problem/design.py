@@ -24,6 +24,8 @@ from truckride.errors import ParameterError, unknown_name_error
 from truckride.problem.limits import LimitSet, limit_set
 from truckride.problem.margins import (Margin, StaticView, Views, build_catalogue, check_upper_bounds,
                                        is_feasible)
+from truckride.physics.equivalent import (FRICTION_MODELS, FrictionTerms, equivalent_mean_squares, friction_laws,
+                                          friction_terms, velocity_outputs)
 from truckride.physics.model import (GRAVITY, RideModel, StaticsUpdate, attitude, height_points, heights_at,
                                      point_heights, solve_statics, static_offset)
 from truckride.physics.response import (ACCELERATION, STROKE, TYRE_FORCE, FrequencyGrid, RideEvaluator,
@@ -335,6 +337,11 @@ class DesignProblem:
         Default: ``{"laden": Vehicle.reference(), "unladen": Vehicle.unladen()}``. The design
         applies to every load case (the same hardware carries either load).
     frequencies : FrequencyGrid, optional
+    friction : {"equivalent", "linear"}
+        How the load cases' Coulomb friction (their ``[nonlinear]`` tables) enters the mean
+        squares: ``"equivalent"`` (default) linearises it statistically, per design and
+        scenario (:mod:`truckride.physics.equivalent`); ``"linear"`` leaves it out, as the
+        paper's linear model does. Vehicles without friction give the same numbers either way.
 
     Notes
     -----
@@ -342,7 +349,10 @@ class DesignProblem:
     """
 
     def __init__(self, variables=None, scenarios=None, objective=None, constraints=None,
-                 load_cases=None, frequencies=None):
+                 load_cases=None, frequencies=None, friction: str = "equivalent"):
+        if friction not in FRICTION_MODELS:
+            raise unknown_name_error("friction", friction, FRICTION_MODELS)
+        self.friction = friction
         self.load_cases = dict(load_cases) if load_cases is not None else {
             "laden": Vehicle.reference(), "unladen": Vehicle.unladen()}
         if not self.load_cases:
@@ -395,7 +405,8 @@ class DesignProblem:
         (list of Variable fields; or ``design`` with ``names``, ``factors``, ``levels``), ``scenarios`` (list of Scenario fields),
         ``objective`` (Objective fields) and ``constraints`` (DesignLimits fields).
         """
-        allowed = ("load_cases", "variables", "design", "scenarios", "objective", "constraints", "frequencies")
+        allowed = ("load_cases", "variables", "design", "scenarios", "objective", "constraints", "frequencies",
+                   "friction")
         for key in config:
             if key not in allowed:
                 raise unknown_name_error("problem key", key, allowed)
@@ -421,7 +432,8 @@ class DesignProblem:
         constraints = (_construct(DesignLimits, config["constraints"], "constraints")
                        if "constraints" in config else None)
         frequencies = _construct(FrequencyGrid, config["frequencies"], "frequencies") if "frequencies" in config else None
-        return cls(variables, scenarios, objective, constraints, load_cases, frequencies)
+        return cls(variables, scenarios, objective, constraints, load_cases, frequencies,
+                   friction=config.get("friction", "equivalent"))
 
     def to_config(self) -> dict:
         """A plain-data description of the problem (for provenance; vehicles as TOML text)."""
@@ -441,6 +453,7 @@ class DesignProblem:
             "frequencies": {"f_min": self.frequencies.f_min, "f_max": self.frequencies.f_max,
                      "panels": self.frequencies.panels, "order": self.frequencies.order},
             "load_cases": {name: v.to_toml_string() for name, v in self.load_cases.items()},
+            "friction": self.friction,
         }
 
     # ------------------------------------------------------------------ pickling
@@ -544,12 +557,26 @@ class DesignProblem:
         if key not in self._cache:
             model = self.base_model(load_case)
             mapping = self.element_map(model)
-            elements = sorted({m[0] for m in mapping}, key=model.table.names.index)
-            ev = RideEvaluator(model, self.frequencies, elements)
+            laws = self._friction_laws(load_case)
+            # The friction elements vary too: their equivalent damping is a change of their c.
+            elements = sorted({m[0] for m in mapping} | set(laws), key=model.table.names.index)
+            ev = RideEvaluator(model, self.frequencies, elements, extra_outputs=velocity_outputs(model, laws))
             kcol = [elements.index(m[0]) if m[1] == "k" else -1 for m in mapping]
             ccol = [elements.index(m[0]) if m[1] == "c" else -1 for m in mapping]
             self._cache[key] = (ev, kcol, ccol)
+            self._cache[("friction_terms", load_case)] = friction_terms(ev, laws)
         return self._cache[key]
+
+    def _friction_laws(self, load_case: str) -> dict:
+        """Element -> Friction that the mean squares linearise (none with ``friction="linear"``)."""
+        if self.friction == "linear":
+            return {}
+        return friction_laws(self.base_model(load_case))
+
+    def friction_terms(self, load_case: str) -> FrictionTerms:
+        """The friction elements of a load case's evaluator (:mod:`truckride.physics.equivalent`)."""
+        self._evaluator(load_case)
+        return self._cache[("friction_terms", load_case)]
 
     def _check_locations(self):
         ev_labels = output_locations(output_specs(self.base_model(self.first_load_case)))
@@ -617,10 +644,14 @@ class DesignProblem:
             scen = [s for s in self.scenarios if s.load_case == lc]
             if not scen:
                 continue
-            ms, msw = self._mean_squares(lc, X, [(i, s) for i, s in enumerate(self.scenarios) if s.load_case == lc])
+            ms, msw, c_eq = self._mean_squares(lc, X, [(i, s) for i, s in enumerate(self.scenarios)
+                                                       if s.load_case == lc])
             specs = output_specs(self.base_model(lc))
             acc = [o.location for o in specs if o.quantity == ACCELERATION]
+            friction = self.friction_terms(lc).names
             for j, s in enumerate(scen):
+                for e, name in enumerate(friction):
+                    cols[f"friction_c_eq.{name}@{s.label}"] = c_eq[:, j, e]
                 for a, loc in enumerate(acc):
                     cols[f"aw.{loc}@{s.label}"] = np.sqrt(msw[:, j, a])
                     aw2[loc] = aw2.get(loc, 0.0) + s.weight * msw[:, j, a]
@@ -747,7 +778,10 @@ class DesignProblem:
                           angles_deg=angles)
 
     def _mean_squares(self, load_case: str, X: np.ndarray, scen):
-        """Mean squares (nd, n_scenario, n_out) and weighted ones of the scenarios ``scen``."""
+        """Mean squares (nd, n_scenario, n_out), weighted ones and the friction elements'
+        equivalent damping (nd, n_scenario, n_friction) of the scenarios ``scen``."""
+        if self._friction_laws(load_case):
+            return self._equivalent_mean_squares(load_case, X, scen)
         speeds = sorted({s.speed_kmh for _, s in scen})
         roads = list({s.road.name: s.road for _, s in scen}.values())
         v = np.array(speeds) / 3.6
@@ -761,7 +795,28 @@ class DesignProblem:
             ms, msw = np.concatenate([p[0] for p in parts]), np.concatenate([p[1] for p in parts])
         si = [speeds.index(s.speed_kmh) for _, s in scen]
         ri = [[r.name for r in roads].index(s.road.name) for _, s in scen]
-        return ms[:, si, ri, :], msw[:, si, ri, :]
+        return ms[:, si, ri, :], msw[:, si, ri, :], np.zeros((len(X), len(scen), 0))
+
+    def _equivalent_mean_squares(self, load_case: str, X: np.ndarray, scen):
+        """``_mean_squares`` with the friction linearised per design and scenario
+        (``equivalent_mean_squares``)."""
+        v = np.array([s.speed_kmh / 3.6 for _, s in scen])
+        roads = [s.road for _, s in scen]
+        w = self.objective.weighting
+        if self.element_rates_only:
+            ev, k, c = self._changes(load_case, X)
+            dk, dc = ev.absolute_to_delta(k, c)
+            ms, msw, c_eq = equivalent_mean_squares(ev, self.friction_terms(load_case), v, roads, dk, dc, w)
+        else:
+            laws = self._friction_laws(load_case)
+            parts = []
+            for x in X:
+                model = RideModel(self.vehicle(x, load_case))
+                ev = RideEvaluator(model, self.frequencies, list(laws), extra_outputs=velocity_outputs(model, laws))
+                zero = np.zeros((1, len(laws)))
+                parts.append(equivalent_mean_squares(ev, friction_terms(ev, laws), v, roads, zero, zero, w))
+            ms, msw, c_eq = (np.concatenate([p[i] for p in parts]) for i in range(3))
+        return ms, msw, c_eq
 
 
 def _construct(kind, data, field_name: str):

@@ -16,6 +16,7 @@ import casadi as ca
 import numpy as np
 
 from truckride.physics import iso2631
+from truckride.physics.equivalent import equivalent_damping, equivalent_mean_squares
 from truckride.problem.design import DesignProblem
 from truckride.physics.response import ACCELERATION, output_specs
 
@@ -252,6 +253,8 @@ class _EvaluatorTerms:
         # Column of d(dk, dc) that each variable moves.
         self.dcol = np.array([k if k >= 0 else r + c for k, c in zip(kcol, ccol)])
         self.n_m = len(scen) * len(dyn.keys)
+        self.friction = problem.friction_terms(load_case)
+        self._r = r
         self._last = threading.local()
 
     def _design(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -276,9 +279,41 @@ class _EvaluatorTerms:
         if getattr(last, "x", None) is not None and np.array_equal(last.x, x):
             return last.m, last.J
         dk, dc = self._design(x)
-        ms, msw, dms, dmsw = self.ev.mean_squares_gradient(self.speeds, self.roads, dk, dc, self.weighting)
+        if len(self.friction):
+            ms, msw, dms, dmsw = self._equivalent_gradient(dk, dc)
+        else:
+            ms, msw, dms, dmsw = self.ev.mean_squares_gradient(self.speeds, self.roads, dk, dc, self.weighting)
         last.x, last.m, last.J = x.copy(), self._select(ms, msw), self._select(dms, dmsw)[:, self.dcol]
         return last.m, last.J
+
+    def _equivalent_gradient(self, dk, dc):
+        """``mean_squares_gradient`` with the friction linearised at its fixed point, per scenario.
+
+        The equivalent damping c_eq(sigma) of the friction elements moves with the design: with
+        sigma^2 = h(delta + E c_eq(sigma)) (delta the design's (dk, dc), E placing c_eq in the
+        friction elements' dc columns), (2 diag(sigma) - H_F diag(c_eq')) dsigma = H ddelta,
+        H = dh/ddelta and H_F its friction columns (implicit function theorem). Every mean
+        square m then changes by dm/ddelta + (dm/ddelta)_F diag(c_eq') dsigma/ddelta.
+        """
+        fr, n = self.friction, len(self.speeds)
+        cols = self._r + fr.column
+        ms, msw = np.empty((n, self.ev.n_outputs)), np.empty((n, len(self.ev.acceleration_labels)))
+        dms, dmsw = np.empty(ms.shape + (2 * self._r,)), np.empty(msw.shape + (2 * self._r,))
+        for j in range(n):
+            v, road = self.speeds[j:j + 1], self.roads[j:j + 1]
+            c_eq = equivalent_mean_squares(self.ev, fr, v, road, dk[None], dc[None], self.weighting)[2][0, 0]
+            dcj = dc.copy()
+            dcj[fr.column] += c_eq
+            a, b, da, db = self.ev.mean_squares_gradient(v, road, dk, dcj, self.weighting)
+            sigma = np.sqrt(a[0, fr.output])
+            slope = equivalent_damping(sigma, fr.force, fr.velocity_scale)[1]
+            H = da[0, fr.output]                                              # (n_friction, 2r)
+            dsigma = np.linalg.solve(np.diag(2.0 * sigma) - H[:, cols] * slope[None, :], H)
+            dceq = slope[:, None] * dsigma                                    # (n_friction, 2r)
+            ms[j], msw[j] = a[0], b[0]
+            dms[j] = da[0] + da[0][:, cols] @ dceq
+            dmsw[j] = db[0] + db[0][:, cols] @ dceq
+        return ms, msw, dms, dmsw
 
 
 class _MeanSquaresCallback(ca.Callback):

@@ -158,6 +158,13 @@ class RideNLP:
             raise ParameterError("variable", bad[0], "the NLP needs every variable to be the stiffness or "
                                  "damping of a non-tyre element (e.g. 'seat.stiffness'); positions and "
                                  "tyre parameters are not supported")
+        if formulation != "evaluator":
+            with_friction = [lc for lc in problem.load_cases if len(problem.friction_terms(lc))]
+            if with_friction:
+                raise ParameterError("formulation", formulation, "the symbolic formulations have no "
+                                     "equivalent friction damping, which the load case "
+                                     f"{with_friction[0]!r} needs (its vehicle has friction); use "
+                                     "formulation='evaluator', or a DesignProblem with friction='linear'")
         self.problem = problem
         self.formulation = formulation
         self.linear_solver = linear_solver

@@ -87,7 +87,11 @@ def _worker(task: str, laden: str, unladen: str, limits: str, repeats: int) -> d
         dk, dc = np.zeros((1, len(ev.k0))), np.zeros((1, len(ev.k0)))
         fn, per = (lambda: ev.mean_squares([SPEED], [road], dk, dc)), 1
     else:
-        p = DesignProblem(load_cases={"laden": v, "unladen": u}, constraints=DesignLimits(axle_limits=limits))
+        kw = dict(load_cases={"laden": v, "unladen": u}, constraints=DesignLimits(axle_limits=limits))
+        try:    # the linear model, as the baseline revision has it (no equivalent friction damping)
+            p = DesignProblem(**kw, friction="linear")
+        except TypeError:
+            p = DesignProblem(**kw)
         rng = np.random.default_rng(0)
         lo = np.array([x.lower for x in p.variables])
         hi = np.array([x.upper for x in p.variables])

@@ -63,10 +63,15 @@ def _loadavg():
 
 
 def build_problem(quick: bool) -> DesignProblem:
-    """The default DesignProblem, or for ``--quick`` three of its variables on its scenarios."""
+    """The default DesignProblem, or for ``--quick`` three of its variables on its scenarios.
+
+    On the paper's linear model (``friction="linear"``): the symbolic "woodbury" formulation
+    run side by side has no equivalent friction damping, and the drivers' speeds compare on
+    one model (tests/test_equivalent.py covers the NLP with friction).
+    """
     if quick:
-        return DesignProblem(default_variables(names=QUICK_VARIABLES))
-    return DesignProblem()
+        return DesignProblem(default_variables(names=QUICK_VARIABLES), friction="linear")
+    return DesignProblem(friction="linear")
 
 
 # --------------------------------------------------------------------------- differential evolution

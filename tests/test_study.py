@@ -71,6 +71,12 @@ def test_quick_study_verification(quick_run):
     lin = ride(problem.vehicle(study["chosen"]["x"], sc.load_case), sc.road, sc.speed_kmh, problem.frequencies)
     row = roads[(roads["design"] == "chosen") & (roads["scenario"] == sc.label)].iloc[0]
     assert row["aw_linear"] == pytest.approx(lin.weighted_rms("seat"), rel=1e-12)
+    # a_w predicted is what the searches optimised: the problem's, with the seat friction's
+    # equivalent damping (the study's problem has friction="equivalent").
+    assert problem.friction == "equivalent"
+    predicted = problem.evaluate(study["chosen"]["x"])[f"aw.seat@{sc.label}"]
+    assert row["aw_predicted"] == pytest.approx(predicted, rel=1e-12)
+    assert row["aw_predicted"] > 1.05 * row["aw_linear"]      # the friction stiffens the seat
     assert row["length_m"] == pytest.approx(400.0, rel=0.01)       # the quick record
     events = pd.read_csv(out / "verification" / "events.csv")
     assert set(events["event"]) == {"speed hump", "pothole"} and (events["peak_acc"] > 0).all()

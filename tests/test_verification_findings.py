@@ -44,7 +44,18 @@ def test_lost_improvement_is_flagged(tmp_path):
     _write(tmp_path, _roads(0.5, 0.8), _events(9.0, 39.0))
     _, warnings = findings(tmp_path)
     assert len(warnings) == 1
-    assert "laden:C@60 (-20 % against -50 % linear)" in warnings[0]
+    assert "laden:C@60 (-20 % against -50 % predicted)" in warnings[0]
+
+
+def test_the_prediction_the_searches_used_is_the_one_compared(tmp_path):
+    # Linear (no friction) -50 %, predicted (equivalent friction) -25 %, nonlinear -20 %: 80 %
+    # of the predicted improvement kept, no warning; the summary quotes the predicted change.
+    roads = _roads(0.5, 0.8)
+    roads[0]["aw_predicted"], roads[1]["aw_predicted"] = 1.0, 0.75
+    _write(tmp_path, roads, _events(9.0, 39.0))
+    summary, warnings = findings(tmp_path)
+    assert warnings == []
+    assert "predicts -25 %" in summary[0]
 
 
 @pytest.mark.parametrize("vdv_c, peak_c, worse", [

@@ -131,6 +131,9 @@ def verify(problem, designs: dict, opts: dict, progress: bool = False):
         for el, row in r.impacts().iterrows():
             imp_rows.append({"case": case, "element": el, **row.to_dict()})
 
+    # The problem's own prediction (with its equivalent friction damping, problem.friction),
+    # which the searches optimised; "aw_linear" is the paper's linear model without friction.
+    predicted = {n: problem.evaluate(designs[n]) for n in names}
     for sc in problem.scenarios:
         vehicles = [problem.vehicle(designs[n], sc.load_case) for n in names]
         inp = synthesised_input(sc.road, opts["length_m"], sc.speed_kmh, seed=int(opts["seed"]))
@@ -140,7 +143,8 @@ def verify(problem, designs: dict, opts: dict, progress: bool = False):
             lin = ride(v, sc.road, sc.speed_kmh, problem.frequencies).weighted_rms(loc)
             s = r.summary(loc)
             roads.append({"design": n, "scenario": sc.label, "load_case": sc.load_case, "road": sc.road.name,
-                          "speed_kmh": sc.speed_kmh, "aw_linear": lin, "aw_nonlinear": s["a_w"],
+                          "speed_kmh": sc.speed_kmh, "aw_linear": lin,
+                          "aw_predicted": predicted[n].get(f"aw.{loc}@{sc.label}", lin), "aw_nonlinear": s["a_w"],
                           "aw_change": s["a_w"] / lin - 1.0, **{k: s[k] for k in s if k != "a_w"},
                           "basic_method_not_enough_at": _rule_locations(r)})
             start = len(imp_rows)
@@ -292,20 +296,22 @@ def findings(d: Path) -> tuple[list[str], list[str]]:
                         + "; ".join(fl) + ".")
     roads = _pairs(_read(d, "roads.csv"), "scenario")
     if roads is not None and len(roads):
-        lin = roads["aw_linear_c"] / roads["aw_linear_b"] - 1.0
+        # The prediction the searches optimised (files written before it existed: the linear one).
+        col = "aw_predicted" if "aw_predicted_c" in roads.columns else "aw_linear"
+        lin = roads[f"{col}_c"] / roads[f"{col}_b"] - 1.0
         non = roads["aw_nonlinear_c"] / roads["aw_nonlinear_b"] - 1.0
 
         def span(x):
             lo, hi = 100 * x.min(), 100 * x.max()
             return f"{lo:+.0f} %" if abs(hi - lo) < 0.5 else f"{lo:+.0f} % to {hi:+.0f} %"
         summary.append(f"In the time domain with the nonlinear elements the chosen design changes seat a_w by "
-                       f"{span(non)} against the baseline on the scenario roads, where the linear model "
-                       f"predicts {span(lin)}.")
+                       f"{span(non)} against the baseline on the scenario roads, where the frequency-domain model "
+                       f"the searches used predicts {span(lin)}.")
         lost = [(sc, l, n) for sc, l, n in zip(roads.index, lin, non) if l < 0 and n > KEPT_SHARE_FLAG * l]
         if lost:
             warnings.append("Nonlinear hardware: less than half of the predicted seat a_w improvement survives "
                             "the time-domain check on " + "; ".join(
-                                f"{sc} ({100 * n:+.0f} % against {100 * l:+.0f} % linear)" for sc, l, n in lost)
+                                f"{sc} ({100 * n:+.0f} % against {100 * l:+.0f} % predicted)" for sc, l, n in lost)
                             + ". Check the end stops, damper laws and seat friction of the vehicle file.")
     events = _pairs(_read(d, "events.csv"), "case")
     if events is not None and len(events):
@@ -345,15 +351,21 @@ def report_section(data):
         return s, []
     s.text("The baseline and the chosen design simulated with their end stops, damper laws, seat friction and "
            "tyre lift-off (truckride.physics.nonlinear: exponential integrator, first-order hold, one corrector step) "
-           "over each scenario's road and over standard events. a_w linear is the frequency-domain value; "
-           f"the linear model on the same records agrees with it within {DISCRETISATION_TOL:.0%}, so larger "
-           "changes are the nonlinear elements' doing. ISO 2631-1 clause 6.3.3: the basic RMS method may "
+           "over each scenario's road and over standard events. a_w linear is the frequency-domain value of "
+           "the linear model without friction; the linear model on the same records agrees with it within "
+           f"{DISCRETISATION_TOL:.0%}, so larger changes are the nonlinear elements' doing. a_w predicted is the "
+           "value the searches optimised: the frequency-domain model with the friction's equivalent damping "
+           "(statistical linearisation, truckride.physics.equivalent) when the problem has friction='equivalent'. ISO 2631-1 clause 6.3.3: the basic RMS method may "
            "underestimate when MTVV/a_w > 1.5, VDV/(a_w T^1/4) > 1.75 or the crest factor > 9.")
     if roads is not None:
-        s.table(["design", "scenario", "a_w linear", "a_w nonlinear", "change", "VDV (m/s^1.75)", "MTVV",
+        if "aw_predicted" not in roads.columns:
+            roads = roads.assign(aw_predicted=roads["aw_linear"])
+        s.table(["design", "scenario", "a_w linear", "a_w predicted", "a_w nonlinear", "change from predicted",
+                 "VDV (m/s^1.75)", "MTVV",
                  "MTVV/a_w", "VDV ratio", "basic method enough", "stop impacts /km", "peak stop force (N)",
                  "max seat jerk (m/s³)", "tyre off road (max share)"],
-                [[r.design, r.scenario, r.aw_linear, r.aw_nonlinear, pct(r.aw_nonlinear, r.aw_linear), r.vdv, r.mtvv,
+                [[r.design, r.scenario, r.aw_linear, r.aw_predicted, r.aw_nonlinear,
+                  pct(r.aw_nonlinear, r.aw_predicted), r.vdv, r.mtvv,
                   r.mtvv_ratio, r.vdv_ratio, "yes" if bool(r.basic_method_sufficient) else "no", r.impacts_per_km,
                   r.peak_stop_force_N, r.max_jerk, r.loss_of_contact_max] for r in roads.itertuples()],
                 "Scenario roads: synthesised profiles of the scenario's PSD, one period each; measures at the seat "

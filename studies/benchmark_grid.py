@@ -236,11 +236,11 @@ def main(argv=None) -> int:
     args.out = args.out or default_out(args.quick)
     levels = 3 if args.quick else 5
     repeats = 1 if args.quick else args.repeats
-    # The linear model (friction="linear"): the grid machinery's throughput, comparable with
-    # earlier runs. Equivalent friction damping solves a fixed point per design and scenario,
+    # The linear model (rate_laws="linear"): the grid machinery's throughput, comparable with
+    # earlier runs. Equivalent damping of the damper laws and friction solves a fixed point per design and scenario,
     # about 9 times the evaluations (truckride.physics.equivalent).
     problem = DesignProblem(variables=default_variables(Vehicle.reference(), VARIABLES),
-                            scenarios=list(DEFAULT_SCENARIOS), friction="linear")
+                            scenarios=list(DEFAULT_SCENARIOS), rate_laws="linear")
 
     rows, tables, large = [], {}, None
     with tempfile.TemporaryDirectory(prefix="benchmark_grid-") as tmp, _cluster(args.dask) as client:

@@ -88,8 +88,8 @@ def _worker(task: str, laden: str, unladen: str, limits: str, repeats: int) -> d
         fn, per = (lambda: ev.mean_squares([SPEED], [road], dk, dc)), 1
     else:
         kw = dict(load_cases={"laden": v, "unladen": u}, constraints=DesignLimits(axle_limits=limits))
-        try:    # the linear model, as the baseline revision has it (no equivalent friction damping)
-            p = DesignProblem(**kw, friction="linear")
+        try:    # the linear model, as the baseline revision has it (no equivalent damping of damper laws)
+            p = DesignProblem(**kw, rate_laws="linear")
         except TypeError:
             p = DesignProblem(**kw)
         rng = np.random.default_rng(0)

@@ -46,9 +46,9 @@ def main(argv=None) -> int:
     n_samples = 4 if args.quick else 32
     load0 = os.getloadavg()[0]
 
-    # The linear model, comparable with earlier runs of this benchmark (friction="equivalent"
+    # The linear model, comparable with earlier runs of this benchmark (rate_laws="equivalent"
     # solves a fixed point per sample and scenario: truckride.physics.equivalent).
-    problem = DesignProblem(friction="linear")
+    problem = DesignProblem(rate_laws="linear")
     dists = [Distribution(n, "uniform", {"lower": 0.8, "upper": 1.2}, relative=True) for n in problem.names]
     t0 = time.perf_counter()
     f = VehicleFunction(problem, problem.baseline(), dists)

@@ -65,13 +65,13 @@ def _loadavg():
 def build_problem(quick: bool) -> DesignProblem:
     """The default DesignProblem, or for ``--quick`` three of its variables on its scenarios.
 
-    On the paper's linear model (``friction="linear"``): the symbolic "woodbury" formulation
-    run side by side has no equivalent friction damping, and the drivers' speeds compare on
-    one model (tests/test_equivalent.py covers the NLP with friction).
+    On the paper's linear model (``rate_laws="linear"``): the symbolic "woodbury" formulation
+    run side by side has no equivalent damping of damper laws and friction, and the drivers' speeds compare on
+    one model (tests/test_equivalent.py covers the NLP with them).
     """
     if quick:
-        return DesignProblem(default_variables(names=QUICK_VARIABLES), friction="linear")
-    return DesignProblem(friction="linear")
+        return DesignProblem(default_variables(names=QUICK_VARIABLES), rate_laws="linear")
+    return DesignProblem(rate_laws="linear")
 
 
 # --------------------------------------------------------------------------- differential evolution

@@ -1,13 +1,13 @@
-"""Statistical linearisation of friction (truckride.physics.equivalent) and its use in the
-problem and the NLP."""
+"""Statistical linearisation of damper laws and friction (truckride.physics.equivalent) and
+its use in the problem and the NLP."""
 import math
 
 import numpy as np
 import pytest
 
 from truckride.errors import ConvergenceError, ParameterError
-from truckride.physics.equivalent import equivalent_damping, equivalent_mean_squares
-from truckride.physics.nonlinear import simulate_nonlinear
+from truckride.physics.equivalent import damper_damping, damping_change, equivalent_mean_squares, friction_damping
+from truckride.physics.nonlinear import DamperLaw, simulate_nonlinear
 from truckride.physics.profiles import synthesised_input
 from truckride.physics.vehicle import Vehicle
 from truckride.problem.design import DesignProblem, Scenario
@@ -18,7 +18,7 @@ F, VS = 60.0, 0.01            # the reference seat's friction (reference_vehicle
 def test_small_sigma_is_the_viscous_slope_with_its_series():
     # sech^2 x = 1 - x^2 + (2/3) x^4 - ..., E z^2 = 1, E z^4 = 3: E = 1 - s^2 + 2 s^4 + O(s^6).
     s = 1e-2
-    c, _ = equivalent_damping(s * VS, F, VS)
+    c, _ = friction_damping(s * VS, F, VS)
     assert c / (F / VS) == pytest.approx(1 - s**2 + 2 * s**4, rel=1e-10)
 
 
@@ -27,18 +27,18 @@ def test_large_sigma_is_ideal_coulomb_friction_with_its_correction():
     # int sech^2 = 2 and int u^2 sech^2 = pi^2 / 6: the sqrt(2/pi) F / sigma limit and its next
     # term. The one after is 3.5e-9 relative at s = 100 (measured), 3.5e-13 at s = 1000.
     s = 1000.0
-    c, _ = equivalent_damping(s * VS, F, VS)
+    c, _ = friction_damping(s * VS, F, VS)
     expected = F / VS * (2 - math.pi**2 / (12 * s**2)) / (s * math.sqrt(2 * math.pi))
     assert c == pytest.approx(expected, rel=1e-11)
 
 
-def test_equivalent_damping_against_sampling_and_stein_identity():
+def test_friction_damping_against_sampling_and_stein_identity():
     # Kazakov's E[F'(v)] equals E[F(v) v] / sigma^2 for Gaussian v (Stein's lemma): two
     # sampled estimates. 4e5 samples: standard errors below 0.3 %; 1 % is 3-4 of them.
     rng = np.random.default_rng(0)
     z = rng.standard_normal(400_000)
     for sigma in (0.003, 0.01, 0.05):
-        c, _ = equivalent_damping(sigma, F, VS)
+        c, _ = friction_damping(sigma, F, VS)
         v = sigma * z
         assert c == pytest.approx(np.mean(F / VS / np.cosh(v / VS) ** 2), rel=1e-2)
         assert c == pytest.approx(np.mean(F * np.tanh(v / VS) * v) / sigma**2, rel=1e-2)
@@ -46,13 +46,36 @@ def test_equivalent_damping_against_sampling_and_stein_identity():
 
 def test_slope_is_the_derivative_and_both_branches_join():
     sigma = np.array([1e-3, 0.7 * VS, 2 * VS, 0.2])
-    c, dc = equivalent_damping(sigma, F, VS)
+    c, dc = friction_damping(sigma, F, VS)
     h = 1e-6 * sigma
-    fd = (equivalent_damping(sigma + h, F, VS)[0] - equivalent_damping(sigma - h, F, VS)[0]) / (2 * h)
+    fd = (friction_damping(sigma + h, F, VS)[0] - friction_damping(sigma - h, F, VS)[0]) / (2 * h)
     np.testing.assert_allclose(dc, fd, rtol=1e-7)
     # The two quadratures meet at sigma = v_s: each is accurate to ~1e-16 there.
-    lo, hi = equivalent_damping(np.array([VS * (1 - 1e-13), VS * (1 + 1e-13)]), F, VS)[0]
+    lo, hi = friction_damping(np.array([VS * (1 - 1e-13), VS * (1 + 1e-13)]), F, VS)[0]
     assert lo == pytest.approx(hi, rel=1e-11)
+
+
+def test_damper_law_expectation_against_sampling_and_its_limits():
+    # A bilinear damper (the reference axles': rebound 3 x compression, knee 0.2 m/s, half the
+    # slope beyond): E[F'] by sampling (4e5 samples, standard error < 0.2 %), the mean
+    # coefficient c for sigma << knee, and the high-speed mean c / 2 for sigma >> knee.
+    law = DamperLaw("bilinear", ratio=3.0, knee_velocity=0.2, high_speed_factor=0.5)
+    c = 10_000.0
+    cc, cr = 2 * c / 4, 6 * c / 4
+    z = np.random.default_rng(1).standard_normal(400_000)
+    for sigma in (0.05, 0.2, 0.5):
+        v = sigma * z
+        slope = np.where(v > 0, cc, cr) * np.where(np.abs(v) > 0.2, 0.5, 1.0)
+        assert damper_damping(law, sigma, c)[0] == pytest.approx(slope.mean(), rel=5e-3)
+    assert damper_damping(law, 1e-4, c)[0] == pytest.approx(c, rel=1e-12)
+    assert damper_damping(law, 1e4, c)[0] == pytest.approx(c / 2, rel=1e-4)
+    sigma = np.array([0.05, 0.2, 0.5])
+    h = 1e-6 * sigma
+    fd = (damper_damping(law, sigma + h, c)[0] - damper_damping(law, sigma - h, c)[0]) / (2 * h)
+    np.testing.assert_allclose(damper_damping(law, sigma, c)[1], fd, rtol=1e-6)
+    # A table law does not scale with c: it replaces it.
+    table = DamperLaw("table", ((0.0, 1.0), (0.0, 3000.0)), ((0.0, 1.0), (0.0, 5000.0)))
+    assert damper_damping(table, 0.3, 123.0)[0] == pytest.approx(4000.0, rel=1e-12)
 
 
 def _soft_seat(problem):
@@ -66,29 +89,33 @@ def test_fixed_point_is_self_consistent():
     X = np.array([p.baseline(), _soft_seat(p)])
     ev, k, c = p._changes("laden", X)
     dk, dc = ev.absolute_to_delta(k, c)
-    t = p.friction_terms("laden")
-    assert t.names == ("seat",)
+    t = p.rate_terms("laden")
+    # The seat's friction and the five axles' bilinear dampers (reference_vehicle.toml).
+    assert t.names == ("seat", "steer.suspension", "drive-1.suspension", "drive-2.suspension",
+                       "trailer-1.suspension", "trailer-2.suspension")
     scen = [s for s in p.scenarios if s.load_case == "laden"]
     ms, _, c_eq = equivalent_mean_squares(ev, t, [s.speed_kmh / 3.6 for s in scen], [s.road for s in scen], dk, dc)
     sigma = np.sqrt(ms[..., t.output])
-    np.testing.assert_allclose(c_eq, equivalent_damping(sigma, t.force, t.velocity_scale)[0], rtol=1e-10)
-    # And the mean squares are the linear model's with that damping added to the seat.
+    c_lin = t.c0 + dc[:, t.column]
+    delta = damping_change(t, sigma, c_lin[:, None, :])[0]
+    np.testing.assert_allclose(c_eq, c_lin[:, None, :] + delta, rtol=1e-10)
+    # And the mean squares are the linear model's with that damping on the law elements.
     for j, s in enumerate(scen):
         dcj = dc.copy()
-        dcj[:, t.column] += c_eq[:, j]
+        dcj[:, t.column] = c_eq[:, j] - t.c0
         direct = ev.mean_squares([s.speed_kmh / 3.6], [s.road], dk, dcj)[0][:, 0, 0]
         np.testing.assert_allclose(ms[:, j], direct, rtol=1e-12)
 
 
 def test_friction_raises_the_soft_seat_and_leaves_a_frictionless_vehicle_alone():
-    eq, lin = DesignProblem(), DesignProblem(friction="linear")
+    eq, lin = DesignProblem(), DesignProblem(rate_laws="linear")
     x = _soft_seat(eq)
     a, b = eq.evaluate(x), lin.evaluate(x)
     # The friction stiffens the soft seat: the linear model's improvement mostly goes.
     assert a["aw.seat"] > 1.3 * b["aw.seat"]
-    assert a["friction_c_eq.seat@laden:smooth-highway@60"] > 1000.0
+    assert a["c_eq.seat@laden:smooth-highway@60"] > 1000.0
     plain = {"laden": _without_nonlinear(Vehicle.reference()), "unladen": _without_nonlinear(Vehicle.unladen())}
-    e2, l2 = DesignProblem(load_cases=plain), DesignProblem(load_cases=plain, friction="linear")
+    e2, l2 = DesignProblem(load_cases=plain), DesignProblem(load_cases=plain, rate_laws="linear")
     X = np.array([e2.baseline(), _soft_seat(e2)])
     t1, t2 = e2.evaluate_batch(X), l2.evaluate_batch(X)
     assert list(t1.columns) == list(t2.columns)
@@ -111,7 +138,7 @@ def test_equivalent_seat_ride_follows_the_time_domain_with_friction(design):
     p = DesignProblem(scenarios=[Scenario(road="smooth-highway", speed_kmh=60.0, load_case="laden")])
     x = p.baseline() if design == "baseline" else _soft_seat(p)
     predicted = p.evaluate(x)["aw.seat"]
-    linear = DesignProblem(scenarios=p.scenarios, friction="linear").evaluate(x)["aw.seat"]
+    linear = DesignProblem(scenarios=p.scenarios, rate_laws="linear").evaluate(x)["aw.seat"]
     vehicle = p.vehicle(x, "laden")
     road = synthesised_input(p.scenarios[0].road, 400.0, 60.0, seed=0)
     laws = {"seat": {"friction": vehicle.nonlinear["seat"]["friction"]}}
@@ -143,15 +170,15 @@ def test_nlp_values_and_derivatives_with_friction():
     np.testing.assert_allclose(dJ.ravel(), fd, atol=1e-7 * np.abs(fd).max())
     np.testing.assert_allclose(dG, np.array(fdg).T, atol=1e-6 * np.abs(dG).max())
     # The implicit part matters: without it the gradient would be the frozen-damping one.
-    frozen = np.array(RideNLP(DesignProblem(friction="linear")).gradient_function()(u)[2]).ravel()
+    frozen = np.array(RideNLP(DesignProblem(rate_laws="linear")).gradient_function()(u)[2]).ravel()
     assert np.abs(frozen - dJ.ravel()).max() > 0.1 * np.abs(dJ).max()
 
 
 def test_bad_friction_options_are_named():
-    with pytest.raises(ParameterError, match="friction"):
-        DesignProblem(friction="ignore")
+    with pytest.raises(ParameterError, match="rate_laws"):
+        DesignProblem(rate_laws="ignore")
     from truckride.search.nlp.problem import RideNLP
-    with pytest.raises(ParameterError, match="formulation.*friction='linear'"):
+    with pytest.raises(ParameterError, match="formulation.*rate_laws='linear'"):
         RideNLP(DesignProblem(), formulation="woodbury")
 
 
@@ -161,4 +188,59 @@ def test_fixed_point_that_does_not_converge_says_so():
     dk, dc = ev.absolute_to_delta(k, c)
     s = p.scenarios[0]
     with pytest.raises(ConvergenceError, match="did not converge"):
-        equivalent_mean_squares(ev, p.friction_terms("laden"), [s.speed_kmh / 3.6], [s.road], dk, dc, max_iter=2)
+        equivalent_mean_squares(ev, p.rate_terms("laden"), [s.speed_kmh / 3.6], [s.road], dk, dc, max_iter=2)
+
+
+def test_rough_road_prediction_follows_the_time_domain_with_damper_laws_and_friction():
+    # On the class C road the axle dampers run beyond their 0.2 m/s knee. Linearised with the
+    # seat friction, the seat's a_w and stroke follow the time-domain model with the same laws
+    # (no end stops) on the same exact-PSD record. Measured (baseline, soft seat, soft seat with
+    # the least seat damping): a_w 5.5, 5.4, 11.1 % below the time domain, the linear model
+    # 6.5, 26, 30 % below; stroke 7.5, 7.5, 5.3 % below, the linear model 22-29 % above.
+    # Statistical linearisation assumes a Gaussian response, which stick-slip is not: bounds
+    # 15 % (a_w) and 10 % (stroke), and closer than the linear model in every case.
+    p = DesignProblem(scenarios=[Scenario(road="iso8608-C", speed_kmh=60.0, load_case="laden")])
+    lin = DesignProblem(scenarios=p.scenarios, rate_laws="linear")
+    ev, _, _ = p._evaluator("laden")
+    stroke = [o.label for o in ev.specs].index("stroke:seat")
+    road = synthesised_input(p.scenarios[0].road, 400.0, 60.0, seed=0)
+    soft = _soft_seat(p)
+    softest = soft.copy()
+    softest[p.names.index("seat.damping")] = p.variables[p.names.index("seat.damping")].lower
+    for x in (p.baseline(), soft, softest):
+        vehicle = p.vehicle(x, "laden")
+        laws = {n: {k: v for k, v in spec.items() if k in ("damper", "friction")}
+                for n, spec in vehicle.nonlinear.items()}
+        sim = simulate_nonlinear(vehicle, road, 60.0, laws=laws)
+        simulated = sim.summary("seat")["a_w"]
+        predicted, linear = p.evaluate(x)["aw.seat"], lin.evaluate(x)["aw.seat"]
+        assert abs(predicted / simulated - 1) < 0.15
+        assert abs(predicted - simulated) < abs(linear - simulated)
+        sigma = {q: math.sqrt(q._mean_squares("laden", x[None], [(0, p.scenarios[0])])[0][0, 0, stroke])
+                 for q in (p, lin)}
+        measured = sim.signals["stroke:seat"].std()
+        assert sigma[p] == pytest.approx(measured, rel=0.10)
+        assert abs(sigma[lin] / measured - 1) > 0.2
+
+
+def test_nlp_derivatives_through_a_damper_law_on_a_design_element():
+    # A bilinear law on the seat, whose damping is a variable: its equivalent damping then
+    # moves with c directly too (damping_change's d_c), which the implicit derivative carries.
+    from truckride.search.nlp.problem import RideNLP
+    import dataclasses
+
+    def with_seat_damper(v):
+        table = dict(v.nonlinear)
+        table["seat"] = {**table["seat"], "damper": {"kind": "bilinear", "ratio": 2.0, "knee_velocity": 0.05,
+                                                     "high_speed_factor": 0.4}}
+        return dataclasses.replace(v, nonlinear=table)
+
+    p = DesignProblem(load_cases={"laden": with_seat_damper(Vehicle.reference())},
+                      scenarios=[Scenario(road="iso8608-C", speed_kmh=60.0, load_case="laden")])
+    nlp = RideNLP(p)
+    u = np.full(len(p.names), 0.4)
+    _, _, dJ, _ = (np.array(a) for a in nlp.gradient_function()(u))
+    h = 1e-6
+    fd = [(float(nlp.function_unit(u + h * e)[0]) - float(nlp.function_unit(u - h * e)[0])) / (2 * h)
+          for e in np.eye(len(u))]
+    np.testing.assert_allclose(dJ.ravel(), fd, atol=1e-7 * np.abs(fd).max())

@@ -72,8 +72,8 @@ def test_quick_study_verification(quick_run):
     row = roads[(roads["design"] == "chosen") & (roads["scenario"] == sc.label)].iloc[0]
     assert row["aw_linear"] == pytest.approx(lin.weighted_rms("seat"), rel=1e-12)
     # a_w predicted is what the searches optimised: the problem's, with the seat friction's
-    # equivalent damping (the study's problem has friction="equivalent").
-    assert problem.friction == "equivalent"
+    # equivalent damping (the study's problem has rate_laws="equivalent").
+    assert problem.rate_laws == "equivalent"
     predicted = problem.evaluate(study["chosen"]["x"])[f"aw.seat@{sc.label}"]
     assert row["aw_predicted"] == pytest.approx(predicted, rel=1e-12)
     assert row["aw_predicted"] > 1.05 * row["aw_linear"]      # the friction stiffens the seat

@@ -310,14 +310,18 @@ class RideEvaluator:
         Tyres are excluded: they also drive the road input.
     extra_outputs : sequence of OutputSpec, optional
         Outputs after the standard ones (``output_specs``), in this order (e.g. the stroke
-        velocities that :mod:`truckride.physics.equivalent` linearises friction on).
+        velocities that :mod:`truckride.physics.equivalent` linearises the damper laws on).
+    standard_outputs : bool
+        Include the standard outputs (default). Without them the evaluator computes
+        ``extra_outputs`` alone, which costs less per design (the output stage is about 40 %
+        of the kernel with the standard outputs, ``kernel.py``).
     """
 
     def __init__(self, model: RideModel, frequencies: FrequencyGrid | None = None,
-                 design_elements: tuple[str, ...] | list[str] = (), extra_outputs=()):
+                 design_elements: tuple[str, ...] | list[str] = (), extra_outputs=(), standard_outputs: bool = True):
         self.model = model
         self.frequencies = FrequencyGrid() if frequencies is None else frequencies
-        self.specs = output_specs(model) + list(extra_outputs)
+        self.specs = (output_specs(model) if standard_outputs else []) + list(extra_outputs)
         self.labels = [o.label for o in self.specs]
         table = model.table
         idx = []

@@ -24,8 +24,8 @@ from truckride.errors import ParameterError, unknown_name_error
 from truckride.problem.limits import LimitSet, limit_set
 from truckride.problem.margins import (Margin, StaticView, Views, build_catalogue, check_upper_bounds,
                                        is_feasible)
-from truckride.physics.equivalent import (FRICTION_MODELS, FrictionTerms, equivalent_mean_squares, friction_laws,
-                                          friction_terms, velocity_outputs)
+from truckride.physics.equivalent import (RATE_LAW_MODELS, RateTerms, equivalent_mean_squares, rate_laws, rate_terms,
+                                          velocity_outputs)
 from truckride.physics.model import (GRAVITY, RideModel, StaticsUpdate, attitude, height_points, heights_at,
                                      point_heights, solve_statics, static_offset)
 from truckride.physics.response import (ACCELERATION, STROKE, TYRE_FORCE, FrequencyGrid, RideEvaluator,
@@ -245,6 +245,12 @@ class DesignLimits:
         k in "static offset + k sigma" of every travel constraint. Default 3: a Gaussian stroke
         exceeds k sigma on one side 0.13 % of the time, about one end-stop contact a minute at
         the seat's 1.5 Hz (Rice's level-crossing rate nu0 exp(-k^2 / 2)).
+    travel_sigma_factors : dict of str to float
+        k of the travel constraints of single elements (element name -> k > 0), in place of
+        ``sigma_factor``. Default none. A study's time-domain acceptance
+        (``truckride.study.acceptance``) raises an element's k where the nonlinear model hits
+        that element's end stops more often than the baseline does: a Gaussian rule is a proxy
+        for the contacts, and friction's stick-slip is not Gaussian.
     tyre_contact : bool
         Check tyre contact (below) on every scenario.
     tyre_sigma_factor : float
@@ -265,6 +271,8 @@ class DesignLimits:
     trailer_pitch_deg: float = _limit(1.0, "deg", "largest trailer deck pitch against the road")
     cab_pitch_deg: float = _limit(1.0, "deg", "largest cab pitch against the tractor frame")
     sigma_factor: float = _limit(3.0, "", "k in static offset + k sigma of every travel constraint")
+    travel_sigma_factors: dict = _limit({}, "", "k of single elements' travel constraints (element name -> k), "
+                                        "in place of sigma_factor")
     tyre_contact: bool = _limit(True, "", "check that the tyres stay on the road")
     tyre_sigma_factor: float = _limit(3.0, "", "k of tyre contact: k sigma of the dynamic tyre force "
                                       "below the static load")
@@ -279,6 +287,16 @@ class DesignLimits:
                     or value <= 0:
                 raise ParameterError(f"constraints.{name}", value, "must be a number > 0 (inf switches it off)")
             object.__setattr__(self, name, float(value))
+        factors = self.travel_sigma_factors
+        if not isinstance(factors, dict):
+            raise ParameterError("constraints.travel_sigma_factors", factors,
+                                 "must be a table of element name -> k > 0, e.g. { seat = 3.5 }")
+        for name, value in factors.items():
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or not value > 0 \
+                    or math.isnan(value):
+                raise ParameterError(f"constraints.travel_sigma_factors.{name}", value,
+                                     "must be a number > 0 (inf switches the element's travel check off)")
+        object.__setattr__(self, "travel_sigma_factors", {str(n): float(v) for n, v in factors.items()})
         band = self.coupling_height_m
         if isinstance(band, (str, bytes)) or not hasattr(band, "__len__") or len(band) != 2 \
                 or any(isinstance(b, bool) or not isinstance(b, (int, float)) or math.isnan(b) for b in band) \
@@ -337,11 +355,12 @@ class DesignProblem:
         Default: ``{"laden": Vehicle.reference(), "unladen": Vehicle.unladen()}``. The design
         applies to every load case (the same hardware carries either load).
     frequencies : FrequencyGrid, optional
-    friction : {"equivalent", "linear"}
-        How the load cases' Coulomb friction (their ``[nonlinear]`` tables) enters the mean
-        squares: ``"equivalent"`` (default) linearises it statistically, per design and
-        scenario (:mod:`truckride.physics.equivalent`); ``"linear"`` leaves it out, as the
-        paper's linear model does. Vehicles without friction give the same numbers either way.
+    rate_laws : {"equivalent", "linear"}
+        How the load cases' damper laws and Coulomb friction (their ``[nonlinear]`` tables)
+        enter the mean squares: ``"equivalent"`` (default) linearises them statistically, per
+        design and scenario (:mod:`truckride.physics.equivalent`); ``"linear"`` keeps each
+        element's linear damping alone, as the paper's model does. Vehicles without such laws
+        give the same numbers either way.
 
     Notes
     -----
@@ -349,10 +368,10 @@ class DesignProblem:
     """
 
     def __init__(self, variables=None, scenarios=None, objective=None, constraints=None,
-                 load_cases=None, frequencies=None, friction: str = "equivalent"):
-        if friction not in FRICTION_MODELS:
-            raise unknown_name_error("friction", friction, FRICTION_MODELS)
-        self.friction = friction
+                 load_cases=None, frequencies=None, rate_laws: str = "equivalent"):
+        if rate_laws not in RATE_LAW_MODELS:
+            raise unknown_name_error("rate_laws", rate_laws, RATE_LAW_MODELS)
+        self.rate_laws = rate_laws
         self.load_cases = dict(load_cases) if load_cases is not None else {
             "laden": Vehicle.reference(), "unladen": Vehicle.unladen()}
         if not self.load_cases:
@@ -403,10 +422,11 @@ class DesignProblem:
         Keys (all optional): ``load_cases`` (name -> an embedded vehicle's name,
         ``truckride.physics.vehicle.EMBEDDED``, or a TOML path relative to ``base_dir``), ``variables``
         (list of Variable fields; or ``design`` with ``names``, ``factors``, ``levels``), ``scenarios`` (list of Scenario fields),
-        ``objective`` (Objective fields) and ``constraints`` (DesignLimits fields).
+        ``objective`` (Objective fields), ``constraints`` (DesignLimits fields) and ``model``
+        (``rate_laws``).
         """
         allowed = ("load_cases", "variables", "design", "scenarios", "objective", "constraints", "frequencies",
-                   "friction")
+                   "model")
         for key in config:
             if key not in allowed:
                 raise unknown_name_error("problem key", key, allowed)
@@ -432,8 +452,12 @@ class DesignProblem:
         constraints = (_construct(DesignLimits, config["constraints"], "constraints")
                        if "constraints" in config else None)
         frequencies = _construct(FrequencyGrid, config["frequencies"], "frequencies") if "frequencies" in config else None
+        model = config.get("model") or {}
+        for key in model:
+            if key != "rate_laws":
+                raise unknown_name_error("model key", key, ("rate_laws",))
         return cls(variables, scenarios, objective, constraints, load_cases, frequencies,
-                   friction=config.get("friction", "equivalent"))
+                   rate_laws=model.get("rate_laws", "equivalent"))
 
     def to_config(self) -> dict:
         """A plain-data description of the problem (for provenance; vehicles as TOML text)."""
@@ -453,7 +477,7 @@ class DesignProblem:
             "frequencies": {"f_min": self.frequencies.f_min, "f_max": self.frequencies.f_max,
                      "panels": self.frequencies.panels, "order": self.frequencies.order},
             "load_cases": {name: v.to_toml_string() for name, v in self.load_cases.items()},
-            "friction": self.friction,
+            "model": {"rate_laws": self.rate_laws},
         }
 
     # ------------------------------------------------------------------ pickling
@@ -557,26 +581,30 @@ class DesignProblem:
         if key not in self._cache:
             model = self.base_model(load_case)
             mapping = self.element_map(model)
-            laws = self._friction_laws(load_case)
-            # The friction elements vary too: their equivalent damping is a change of their c.
+            laws = self._rate_laws(load_case)
+            # The law elements vary too: their equivalent damping is a change of their c.
             elements = sorted({m[0] for m in mapping} | set(laws), key=model.table.names.index)
             ev = RideEvaluator(model, self.frequencies, elements, extra_outputs=velocity_outputs(model, laws))
             kcol = [elements.index(m[0]) if m[1] == "k" else -1 for m in mapping]
             ccol = [elements.index(m[0]) if m[1] == "c" else -1 for m in mapping]
             self._cache[key] = (ev, kcol, ccol)
-            self._cache[("friction_terms", load_case)] = friction_terms(ev, laws)
+            self._cache[("rate_terms", load_case)] = rate_terms(ev, laws)
         return self._cache[key]
 
-    def _friction_laws(self, load_case: str) -> dict:
-        """Element -> Friction that the mean squares linearise (none with ``friction="linear"``)."""
-        if self.friction == "linear":
+    def _rate_laws(self, load_case: str) -> dict:
+        """Element -> ElementLaw that the mean squares linearise (none with ``rate_laws="linear"``)."""
+        if self.rate_laws == "linear":
             return {}
-        return friction_laws(self.base_model(load_case))
+        key = ("rate_laws", load_case)
+        if key not in self._cache:
+            self._cache[key] = rate_laws(self.base_model(load_case))
+        return self._cache[key]
 
-    def friction_terms(self, load_case: str) -> FrictionTerms:
-        """The friction elements of a load case's evaluator (:mod:`truckride.physics.equivalent`)."""
+    def rate_terms(self, load_case: str) -> RateTerms:
+        """The damper-law and friction elements of a load case's evaluator
+        (:mod:`truckride.physics.equivalent`)."""
         self._evaluator(load_case)
-        return self._cache[("friction_terms", load_case)]
+        return self._cache[("rate_terms", load_case)]
 
     def _check_locations(self):
         ev_labels = output_locations(output_specs(self.base_model(self.first_load_case)))
@@ -648,10 +676,10 @@ class DesignProblem:
                                                        if s.load_case == lc])
             specs = output_specs(self.base_model(lc))
             acc = [o.location for o in specs if o.quantity == ACCELERATION]
-            friction = self.friction_terms(lc).names
+            law_elements = self.rate_terms(lc).names
             for j, s in enumerate(scen):
-                for e, name in enumerate(friction):
-                    cols[f"friction_c_eq.{name}@{s.label}"] = c_eq[:, j, e]
+                for e, name in enumerate(law_elements):
+                    cols[f"c_eq.{name}@{s.label}"] = c_eq[:, j, e]
                 for a, loc in enumerate(acc):
                     cols[f"aw.{loc}@{s.label}"] = np.sqrt(msw[:, j, a])
                     aw2[loc] = aw2.get(loc, 0.0) + s.weight * msw[:, j, a]
@@ -778,9 +806,9 @@ class DesignProblem:
                           angles_deg=angles)
 
     def _mean_squares(self, load_case: str, X: np.ndarray, scen):
-        """Mean squares (nd, n_scenario, n_out), weighted ones and the friction elements'
-        equivalent damping (nd, n_scenario, n_friction) of the scenarios ``scen``."""
-        if self._friction_laws(load_case):
+        """Mean squares (nd, n_scenario, n_out), weighted ones and the law elements' equivalent
+        damping (nd, n_scenario, n_law) of the scenarios ``scen``."""
+        if self._rate_laws(load_case):
             return self._equivalent_mean_squares(load_case, X, scen)
         speeds = sorted({s.speed_kmh for _, s in scen})
         roads = list({s.road.name: s.road for _, s in scen}.values())
@@ -798,7 +826,7 @@ class DesignProblem:
         return ms[:, si, ri, :], msw[:, si, ri, :], np.zeros((len(X), len(scen), 0))
 
     def _equivalent_mean_squares(self, load_case: str, X: np.ndarray, scen):
-        """``_mean_squares`` with the friction linearised per design and scenario
+        """``_mean_squares`` with the damper laws and friction linearised per design and scenario
         (``equivalent_mean_squares``)."""
         v = np.array([s.speed_kmh / 3.6 for _, s in scen])
         roads = [s.road for _, s in scen]
@@ -806,15 +834,15 @@ class DesignProblem:
         if self.element_rates_only:
             ev, k, c = self._changes(load_case, X)
             dk, dc = ev.absolute_to_delta(k, c)
-            ms, msw, c_eq = equivalent_mean_squares(ev, self.friction_terms(load_case), v, roads, dk, dc, w)
+            ms, msw, c_eq = equivalent_mean_squares(ev, self.rate_terms(load_case), v, roads, dk, dc, w)
         else:
-            laws = self._friction_laws(load_case)
+            laws = self._rate_laws(load_case)
             parts = []
             for x in X:
                 model = RideModel(self.vehicle(x, load_case))
                 ev = RideEvaluator(model, self.frequencies, list(laws), extra_outputs=velocity_outputs(model, laws))
                 zero = np.zeros((1, len(laws)))
-                parts.append(equivalent_mean_squares(ev, friction_terms(ev, laws), v, roads, zero, zero, w))
+                parts.append(equivalent_mean_squares(ev, rate_terms(ev, laws), v, roads, zero, zero, w))
             ms, msw, c_eq = (np.concatenate([p[i] for p in parts]) for i in range(3))
         return ms, msw, c_eq
 

@@ -185,7 +185,7 @@ class Mission:
                 raise unknown_name_error("mission.legs.load_case", leg.load_case, problem.load_cases)
         objective = Objective({"seat": self.objective_weight()}, problem.objective.weighting)
         return DesignProblem(problem.variables, self.scenarios(), objective, problem.constraints,
-                             problem.load_cases, problem.frequencies)
+                             problem.load_cases, problem.frequencies, rate_laws=problem.rate_laws)
 
 
 # --------------------------------------------------------------------------- formulas

@@ -198,12 +198,15 @@ def build_catalogue(problem, upper_bounds: dict | None = None) -> list[Margin]:
         out += _ride_height_entries(problem, lc, first)
         scen = [s for s in problem.scenarios if s.load_case == lc]
         travel = [e for e in model.elements if math.isfinite(e.bump_travel)]
+        for name in c.travel_sigma_factors:
+            if name not in [e.name for e in travel]:
+                raise unknown_name_error("constraints.travel_sigma_factors element", name, [e.name for e in travel])
         if not scen:                                  # static offsets alone
             for e in travel:
                 out += _travel_entries(e, lc, None, 0.0)
         for s in scen:
             for e in travel:
-                out += _travel_entries(e, lc, s, c.sigma_factor)
+                out += _travel_entries(e, lc, s, c.travel_sigma_factors.get(e.name, c.sigma_factor))
             if c.tyre_contact:
                 out += _tyre_entries(problem, vehicle, lc, s)
     out += _bound_entries(problem, upper_bounds or {})

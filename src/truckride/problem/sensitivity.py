@@ -220,7 +220,8 @@ class VehicleFunction:
                 pad = 1e-9 * max(abs(lo), abs(hi))
                 variables.append(Variable(d.name, lo - pad, hi + pad, "linear", 1))
             self.eval_problem = DesignProblem(variables, scen, self.problem.objective, self.problem.constraints,
-                                              self.cases, self.problem.frequencies)
+                                              self.cases, self.problem.frequencies,
+                                              rate_laws=self.problem.rate_laws)
         # Per vehicle, a parameter that is also a design variable is set through the design
         # (the design applies to every load case); its bounds widened to the parameter's range.
         self._design_vars = []
@@ -256,7 +257,8 @@ class VehicleFunction:
         """evaluate_batch rows with the problem's scenario set (mission legs included)."""
         if values is None:      # the design itself
             p = DesignProblem(self.problem.variables, self.scenarios, self.problem.objective,
-                              self.problem.constraints, self.problem.load_cases, self.problem.frequencies)
+                              self.problem.constraints, self.problem.load_cases, self.problem.frequencies,
+                              rate_laws=self.problem.rate_laws)
             return p.evaluate_batch(self.design[None])
         if self.batched:        # one value for every load case (checked): scale by the first
             base = next(iter(self.cases.values()))
@@ -268,7 +270,8 @@ class VehicleFunction:
         for _, row in values.iterrows():
             cases = {lc: self._apply(v, row, lc) for lc, v in self.cases.items()}
             p = DesignProblem(self._design_vars, self.scenarios, self.problem.objective,
-                              self.problem.constraints, cases, self.problem.frequencies)
+                              self.problem.constraints, cases, self.problem.frequencies,
+                              rate_laws=self.problem.rate_laws)
             x = np.array([self._apply(first, row, None).get(n) for n in self.problem.names])
             rows.append(p.evaluate_batch(x[None]))
         return pd.concat(rows, ignore_index=True)

@@ -57,11 +57,12 @@ def write_report(results_dir: str | Path, title: str | None = None) -> tuple[Pat
 def _sections(data) -> tuple[list[Section], list[Figure]]:
     """Every section the results folder has inputs for, in report order, and their figures."""
     from truckride.report.sections_uq import SECTIONS as UQ_SECTIONS   # present only where the study ran them
+    from truckride.study import acceptance
     from truckride.study.verification import report_section
     sections: list[Section] = []
     figures: list[Figure] = []
     for make in (section_problem, section_designs, section_limits, section_fronts, section_parallel,
-                 section_bands, report_section, section_margins, section_modes, *UQ_SECTIONS, section_search,
+                 section_bands, acceptance.report_section, report_section, section_margins, section_modes, *UQ_SECTIONS, section_search,
                  section_provenance):
         out = make(data)
         if out is None:
@@ -74,11 +75,12 @@ def _sections(data) -> tuple[list[Section], list[Figure]]:
 
 def _page(data, title: str, sections: list[Section]) -> tuple[list[str], list[str]]:
     """Markdown lines and HTML body: title, warnings, description, conclusion, then the sections."""
+    from truckride.study import acceptance
     from truckride.study.verification import report_flags
     study = data["study"]
     summary = conclusion(data)
     warning = infeasible_warning(data)
-    warnings = report_flags(data)
+    warnings = acceptance.report_flags(data) + report_flags(data)
     desc = study.get("description", "")
     md = [f"# {title}", ""]
     if warning:

@@ -83,7 +83,7 @@ def sample_problems(problem: DesignProblem, uncertainty: Uncertainty, samples: p
     for _, row in samples.iterrows():
         cases = {lc: uncertainty.apply(v, row, lc) for lc, v in problem.load_cases.items()}
         out.append(DesignProblem(problem.variables, problem.scenarios, problem.objective, problem.constraints,
-                                 cases, problem.frequencies))
+                                 cases, problem.frequencies, rate_laws=problem.rate_laws))
     return out
 
 

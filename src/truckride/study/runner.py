@@ -44,7 +44,8 @@ from truckride.search.pareto import FRONT_QUANTITIES
 from truckride.provenance import write_json, write_provenance
 from truckride.runlock import LOCK_NAME, RunLock, to_csv_atomic
 
-PROBLEM_KEYS = ("load_cases", "variables", "design", "scenarios", "objective", "constraints", "frequencies")
+PROBLEM_KEYS = ("load_cases", "variables", "design", "scenarios", "objective", "constraints", "frequencies",
+                "model")
 STAGES = ("grid", "nlp", "pareto")
 #: Defaults of the search stages, from the study-file schema (truckride.study.schema).
 SEARCH_DEFAULTS: dict[str, dict[str, Any]] = {s: schema.defaults(f"search.{s}") for s in STAGES}
@@ -231,7 +232,7 @@ def _subproblem(problem: DesignProblem, names) -> DesignProblem:
             raise unknown_name_error("search.grid.variables", n, problem.names)
     variables = [v for v in problem.variables if v.name in names]
     return DesignProblem(variables, problem.scenarios, problem.objective, problem.constraints,
-                         problem.load_cases, problem.frequencies)
+                         problem.load_cases, problem.frequencies, rate_laws=problem.rate_laws)
 
 
 # --------------------------------------------------------------------------- result
@@ -552,6 +553,8 @@ def _run(cfg, problem, out: Path, quick: bool, progress: bool, verbose: bool, re
         _say(verbose, f"no feasible design: the least infeasible ({chosen.source}) has min margin "
              f"{chosen.min_margin:.3g} ({chosen.metrics['binding']})")
     run.save(chosen=chosen.to_dict(), feasible=chosen.feasible)
+    chosen, baseline = _stage_acceptance(run, table, chosen, baseline)
+    problem = run.problem
     fronts = _stage_fronts(run, table, chosen, baseline)
     # Robust search, daily exposure and sensitivity (when the study file asks for them).
     uq.run_stages(cfg, problem, _search(cfg, "robust"), baseline, chosen, out, run.stages, progress)
@@ -604,6 +607,52 @@ def _stage_searches(run: _Run, baseline: Candidate):
         run.stages["nlp"] = {"status": "skipped", "reason": "disabled in the study file" if not n_opts["enabled"]
                              else "a variable is not an element stiffness or damping"}
     return grid_result, table, nlp_result, candidates
+
+
+def _stage_acceptance(run: _Run, table, chosen: Candidate, baseline: Candidate) -> tuple[Candidate, Candidate]:
+    """Raise the travel factors of the elements the nonlinear model strikes more often than the
+    baseline and solve again (:mod:`truckride.study.acceptance`); the problem, the chosen design
+    and the baseline (evaluated on the final problem) afterwards."""
+    from truckride.study import acceptance, verification
+    n_opts = _search(run.cfg, "nlp")
+    v_opts = verification.options(run.cfg.get("verification"), run.quick)
+    a_opts = acceptance.options(run.cfg.get("acceptance"))
+    reason = ("disabled in the study file" if not a_opts["enabled"] or a_opts["rounds"] == 0 else
+              "the verification is off" if not v_opts["enabled"] else
+              "it solves again with the NLP, which does not run" if run.stages.get("nlp", {}).get("status") != "done"
+              else None)
+    if reason is not None:
+        run.stages["acceptance"] = {"status": "skipped", "reason": reason}
+        return chosen, baseline
+
+    def solve(problem, start: Candidate) -> Candidate:
+        X0, labels = _nlp_starts(problem, table, n_opts)
+        X0 = np.vstack([problem.as_array(start.x)[None], X0])[:max(n_opts["n_starts"], 1)]
+        r = optimise(problem, n_starts=len(X0), starts=X0, seed=n_opts["seed"], n_jobs=n_opts["n_jobs"],
+                     max_iter=n_opts["max_iter"])
+        r.history.insert(2, "start_label", (["previous chosen"] + labels)[:len(X0)])
+        r.save(run.out / "nlp")                 # the NLP folder holds the final problem's solve
+        if len(r.limit_sensitivity):
+            to_csv_atomic(r.limit_sensitivity, run.out / "limit_sensitivity.csv", index=False)
+        run.stages["nlp"].update(objective=r.best.objective, solver_status=r.status, iterations=r.iterations,
+                                 success=r.success, message=r.message, after_acceptance_round=True)
+        x0 = problem.baseline()
+        base = Candidate(dict(zip(problem.names, x0)), problem.evaluate(x0), "baseline")
+        return best_candidate([base, r.best])
+
+    from truckride.search.nlp import optimise
+    problem, new, info = acceptance.run_stage(run.problem, baseline, chosen, solve, run.cfg.get("acceptance"),
+                                              v_opts, run.out / "acceptance",
+                                              say=lambda text: _say(run.verbose, text))
+    run.stages["acceptance"] = info
+    if problem is not run.problem:
+        run.problem = problem
+        x0 = problem.baseline()
+        baseline = Candidate(dict(zip(problem.names, x0)), problem.evaluate(x0), "baseline")
+        _write_catalogue(problem, run.out)
+        run.study.update(problem=_problem_summary(problem))
+    run.save(chosen=new.to_dict(), feasible=new.feasible, baseline=baseline.to_dict())
+    return new, baseline
 
 
 def _stage_fronts(run: _Run, table, chosen: Candidate, baseline: Candidate) -> dict:

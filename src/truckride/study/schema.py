@@ -318,9 +318,10 @@ def _register_extensions() -> None:
     global _EXTENSIONS_LOADED
     if not _EXTENSIONS_LOADED:
         _EXTENSIONS_LOADED = True
-        from truckride.study import uq, verification
+        from truckride.study import acceptance, uq, verification
         uq.register_sections()
         verification.register_sections()
+        acceptance.register_sections()
 
 
 def validate(raw: dict, where: str = "") -> dict[str, Any]:
@@ -687,6 +688,13 @@ def _register_builtin() -> None:
                              keys=_constraints_keys))
     register_section(Section("frequencies", "The frequency grid the responses are integrated on (advanced).",
                              keys=_grid_keys, in_template=False))
+    register_section(Section("model", "How the frequency-domain model takes the vehicles' nonlinear laws.", keys=(
+        Key("rate_laws", "string", "equivalent", "\"equivalent\": the damper laws and friction of the vehicle "
+            "files' [nonlinear] tables enter as their equivalent damping at each design and scenario "
+            "(statistical linearisation, docs/physics.md); \"linear\": each element's linear damping alone, "
+            "as in the paper's model.", allowed="\"equivalent\" or \"linear\"",
+            check=one_of("equivalent", "linear")),
+    ), in_template=False))
     common = (
         Key("n_jobs", "integer", 1, "Worker processes (joblib, loky).", allowed="1, 2, ...; -1: all cores",
             check=_n_jobs_check),

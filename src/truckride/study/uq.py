@@ -77,7 +77,7 @@ def _leg_records(problem, mission, x, seed: int = 0) -> pd.DataFrame:
     from truckride.physics.timedomain import minimum_duration, simulate
     scen = mission.scenarios()
     p = DesignProblem(problem.variables, scen, problem.objective, problem.constraints, problem.load_cases,
-                      problem.frequencies)
+                      problem.frequencies, rate_laws=problem.rate_laws)
     ev = p.evaluate(x)
     rows = []
     for i, s in enumerate(scen):

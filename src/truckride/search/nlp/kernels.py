@@ -16,7 +16,7 @@ import casadi as ca
 import numpy as np
 
 from truckride.physics import iso2631
-from truckride.physics.equivalent import equivalent_damping, equivalent_mean_squares
+from truckride.physics.equivalent import damping_change, equivalent_mean_squares
 from truckride.problem.design import DesignProblem
 from truckride.physics.response import ACCELERATION, output_specs
 
@@ -253,7 +253,7 @@ class _EvaluatorTerms:
         # Column of d(dk, dc) that each variable moves.
         self.dcol = np.array([k if k >= 0 else r + c for k, c in zip(kcol, ccol)])
         self.n_m = len(scen) * len(dyn.keys)
-        self.friction = problem.friction_terms(load_case)
+        self.laws = problem.rate_terms(load_case)
         self._r = r
         self._last = threading.local()
 
@@ -279,7 +279,7 @@ class _EvaluatorTerms:
         if getattr(last, "x", None) is not None and np.array_equal(last.x, x):
             return last.m, last.J
         dk, dc = self._design(x)
-        if len(self.friction):
+        if len(self.laws):
             ms, msw, dms, dmsw = self._equivalent_gradient(dk, dc)
         else:
             ms, msw, dms, dmsw = self.ev.mean_squares_gradient(self.speeds, self.roads, dk, dc, self.weighting)
@@ -287,32 +287,37 @@ class _EvaluatorTerms:
         return last.m, last.J
 
     def _equivalent_gradient(self, dk, dc):
-        """``mean_squares_gradient`` with the friction linearised at its fixed point, per scenario.
+        """``mean_squares_gradient`` with the rate laws linearised at their fixed point, per scenario.
 
-        The equivalent damping c_eq(sigma) of the friction elements moves with the design: with
-        sigma^2 = h(delta + E c_eq(sigma)) (delta the design's (dk, dc), E placing c_eq in the
-        friction elements' dc columns), (2 diag(sigma) - H_F diag(c_eq')) dsigma = H ddelta,
-        H = dh/ddelta and H_F its friction columns (implicit function theorem). Every mean
-        square m then changes by dm/ddelta + (dm/ddelta)_F diag(c_eq') dsigma/ddelta.
+        The laws' damping change delta(sigma, c) moves with the design: with
+        sigma^2 = h(d + E delta) (d the design's (dk, dc), E placing delta in the law elements'
+        dc columns), (2 diag(sigma) - H_E diag(delta_sigma)) dsigma = (H + H_E diag(delta_c) E^T) dd,
+        H = dh/dd, H_E its law columns, delta_sigma and delta_c the partial derivatives
+        (``damping_change``; implicit function theorem). Every mean square m then changes by
+        dm/dd + (dm/dd)_E (diag(delta_sigma) dsigma/dd + diag(delta_c) E^T).
         """
-        fr, n = self.friction, len(self.speeds)
-        cols = self._r + fr.column
+        laws, n = self.laws, len(self.speeds)
+        cols = self._r + laws.column
+        c_lin = laws.c0 + dc[laws.column]
         ms, msw = np.empty((n, self.ev.n_outputs)), np.empty((n, len(self.ev.acceleration_labels)))
         dms, dmsw = np.empty(ms.shape + (2 * self._r,)), np.empty(msw.shape + (2 * self._r,))
+        own = np.zeros((len(laws), 2 * self._r))                            # E^T: each element's own c
+        own[np.arange(len(laws)), cols] = 1.0
         for j in range(n):
             v, road = self.speeds[j:j + 1], self.roads[j:j + 1]
-            c_eq = equivalent_mean_squares(self.ev, fr, v, road, dk[None], dc[None], self.weighting)[2][0, 0]
+            c_eq = equivalent_mean_squares(self.ev, laws, v, road, dk[None], dc[None], self.weighting)[2][0, 0]
             dcj = dc.copy()
-            dcj[fr.column] += c_eq
+            dcj[laws.column] += c_eq - c_lin
             a, b, da, db = self.ev.mean_squares_gradient(v, road, dk, dcj, self.weighting)
-            sigma = np.sqrt(a[0, fr.output])
-            slope = equivalent_damping(sigma, fr.force, fr.velocity_scale)[1]
-            H = da[0, fr.output]                                              # (n_friction, 2r)
-            dsigma = np.linalg.solve(np.diag(2.0 * sigma) - H[:, cols] * slope[None, :], H)
-            dceq = slope[:, None] * dsigma                                    # (n_friction, 2r)
+            sigma = np.sqrt(a[0, laws.output])
+            _, d_sigma, d_c = damping_change(laws, sigma, c_lin)
+            H = da[0, laws.output]                                            # (n_law, 2r)
+            rhs = H + (H[:, cols] * d_c[None, :]) @ own
+            dsigma = np.linalg.solve(np.diag(2.0 * sigma) - H[:, cols] * d_sigma[None, :], rhs)
+            ddelta = d_sigma[:, None] * dsigma + d_c[:, None] * own           # (n_law, 2r)
             ms[j], msw[j] = a[0], b[0]
-            dms[j] = da[0] + da[0][:, cols] @ dceq
-            dmsw[j] = db[0] + db[0][:, cols] @ dceq
+            dms[j] = da[0] + da[0][:, cols] @ ddelta
+            dmsw[j] = db[0] + db[0][:, cols] @ ddelta
         return ms, msw, dms, dmsw
 
 

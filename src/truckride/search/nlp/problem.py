@@ -159,12 +159,12 @@ class RideNLP:
                                  "damping of a non-tyre element (e.g. 'seat.stiffness'); positions and "
                                  "tyre parameters are not supported")
         if formulation != "evaluator":
-            with_friction = [lc for lc in problem.load_cases if len(problem.friction_terms(lc))]
-            if with_friction:
+            with_laws = [lc for lc in problem.load_cases if len(problem.rate_terms(lc))]
+            if with_laws:
                 raise ParameterError("formulation", formulation, "the symbolic formulations have no "
-                                     "equivalent friction damping, which the load case "
-                                     f"{with_friction[0]!r} needs (its vehicle has friction); use "
-                                     "formulation='evaluator', or a DesignProblem with friction='linear'")
+                                     "equivalent damping of damper laws and friction, which the load case "
+                                     f"{with_laws[0]!r} needs (its vehicle has them); use "
+                                     "formulation='evaluator', or a DesignProblem with rate_laws='linear'")
         self.problem = problem
         self.formulation = formulation
         self.linear_solver = linear_solver

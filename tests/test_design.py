@@ -16,7 +16,9 @@ from truckride.physics.vehicle import Vehicle
 
 @pytest.fixture(scope="module")
 def problem():
-    return DesignProblem()
+    # The linear model's paths (the paper's model); the equivalent damping of the vehicles'
+    # damper laws and friction is tested in tests/test_equivalent.py.
+    return DesignProblem(rate_laws="linear")
 
 
 @pytest.fixture(scope="module")
@@ -70,7 +72,7 @@ def test_fast_path_equals_rebuilt_vehicles(problem):
 def test_slow_path_for_non_element_variables():
     # A component position is not an element k or c: the problem rebuilds vehicles.
     p = DesignProblem([Variable("component-1.x", 5.0, 9.0, "linear", 3)],
-                      scenarios=[Scenario("smooth-highway", 60.0)])
+                      scenarios=[Scenario("smooth-highway", 60.0)], rate_laws="linear")
     assert not p.element_rates_only
     row = p.evaluate([7.0])
     r = ride(Vehicle.reference().replace({"component-1.x": 7.0}), "smooth-highway", 60.0)

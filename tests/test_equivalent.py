@@ -244,3 +244,22 @@ def test_nlp_derivatives_through_a_damper_law_on_a_design_element():
     fd = [(float(nlp.function_unit(u + h * e)[0]) - float(nlp.function_unit(u - h * e)[0])) / (2 * h)
           for e in np.eye(len(u))]
     np.testing.assert_allclose(dJ.ravel(), fd, atol=1e-7 * np.abs(fd).max())
+
+
+def test_equivalent_path_equals_ride_on_the_vehicle_with_its_equivalent_damping():
+    # An independent path: each scenario's ride() on the design vehicle rebuilt with every law
+    # element's damping set to the c_eq the problem reports for that scenario. Rounding only
+    # (two solves of the same system): 1e-9.
+    from truckride.physics.model import RideModel
+    from truckride.physics.response import ride
+    p = DesignProblem()
+    x = _soft_seat(p)
+    row = p.evaluate(x)
+    for s in p.scenarios:
+        vehicle = p.vehicle(x, s.load_case)
+        names = {e.name: e.damping_name for e in RideModel(vehicle).elements}
+        law = p.rate_terms(s.load_case).names
+        rebuilt = vehicle.replace({names[e]: row[f"c_eq.{e}@{s.label}"] for e in law})
+        r = ride(rebuilt, s.road, s.speed_kmh, p.frequencies)
+        assert row[f"aw.seat@{s.label}"] == pytest.approx(r.weighted_rms("seat"), rel=1e-9)
+        assert row[f"fifth_wheel_stroke_rms@{s.label}"] == pytest.approx(r.stroke_rms("fifth_wheel"), rel=1e-9)

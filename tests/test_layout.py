@@ -48,9 +48,11 @@ def test_paper_layout_weighted_rms_unchanged(name):
 
 
 def test_default_design_metrics_unchanged():
-    """Every metric column of the default problem keeps its name, and its value at the baseline."""
+    """Every metric column of the default problem keeps its name, and its value at the baseline
+    (the linear model, as recorded; the equivalent damping adds c_eq columns and moves the
+    dynamic values: tests/test_equivalent.py)."""
     from truckride.problem.design import DesignProblem
-    p = DesignProblem()
+    p = DesignProblem(rate_laws="linear")
     metrics = p.evaluate(p.baseline())
     assert list(metrics) == list(DATA["design.names"])
     names = list(DATA["design.numeric_names"])

@@ -12,6 +12,7 @@ from dataclasses import fields
 import numpy as np
 import pytest
 
+from truckride.errors import ParameterError
 from truckride.problem.design import DesignLimits, DesignProblem, Scenario, default_variables
 from truckride.problem.margins import UPPER_BOUNDS, build_catalogue
 from truckride.physics.model import RideModel
@@ -20,7 +21,9 @@ from truckride.physics.response import ride
 
 @pytest.fixture(scope="module")
 def problem():
-    return DesignProblem()
+    # The linear model's paths (the paper's model); the equivalent damping of the vehicles'
+    # damper laws and friction is tested in tests/test_equivalent.py.
+    return DesignProblem(rate_laws="linear")
 
 
 @pytest.fixture(scope="module")
@@ -47,7 +50,7 @@ def test_every_defined_limit_is_evaluated(problem, row):
             continue                       # a limit set, a switch, an alternative (tested below)
         if f.name == "coupling_height_m":
             assert {"constraints.coupling_height_m (lower)", "constraints.coupling_height_m (upper)"} <= settings
-        elif f.name == "sigma_factor":
+        elif f.name in ("sigma_factor", "travel_sigma_factors"):      # k of the travel entries
             assert any(m.name.startswith("travel.") for m in problem.catalogue())
         elif math.isfinite(value):
             assert f"constraints.{f.name}" in settings, f.name
@@ -72,7 +75,8 @@ def test_an_infinite_limit_switches_its_check_off(problem):
 def test_travel_margin_from_an_independent_path(problem, k):
     """travel = (travel - offset - k sigma) / travel with sigma from ride() and the offset from
     RideModel.statics(): checks the sigma factor is really used (k = 2 and 3)."""
-    p = DesignProblem(problem.variables, problem.scenarios, constraints=DesignLimits(sigma_factor=k))
+    p = DesignProblem(problem.variables, problem.scenarios, constraints=DesignLimits(sigma_factor=k),
+                      rate_laws="linear")
     x = problem.baseline() * np.linspace(0.6, 1.6, len(problem.names))
     r = p.evaluate(x)
     sc = p.scenarios[3]                                       # unladen: offsets are not zero
@@ -91,7 +95,7 @@ def test_tyre_contact_sigma_factor_and_dlc_limit_per_scenario(problem):
     """A scenario's own tyre criterion replaces the study's: DLC <= its limit, or its own k."""
     sc = [Scenario("smooth-highway", 60.0, weight=1.0, dlc_limit=0.2),
           Scenario("iso8608-C", 60.0, weight=1.0, tyre_sigma_factor=2.0)]
-    p = DesignProblem(problem.variables, sc, load_cases={"laden": problem.base_vehicle})
+    p = DesignProblem(problem.variables, sc, load_cases={"laden": problem.base_vehicle}, rate_laws="linear")
     r = p.evaluate(p.baseline())
     for s, expect in ((sc[0], lambda dlc: (0.2 - dlc) / 0.2), (sc[1], lambda dlc: 1 - 2.0 * dlc)):
         res = ride(p.base_vehicle, s.road, s.speed_kmh, p.frequencies)
@@ -130,3 +134,28 @@ def test_catalogue_order_is_fixed(problem):
 def test_limits_carry_meaning_and_setting(problem):
     for m in problem.catalogue():
         assert m.meaning and m.setting and m.scale > 0 and m.sense in (1, -1), m.name
+
+
+def test_travel_sigma_factor_of_one_element(problem):
+    """``travel_sigma_factors`` sets k for one element: its travel margins move by
+    (k - 3) sigma / travel, sigma its RMS stroke on the scenario, and no other margin moves."""
+    x = problem.baseline()
+    base = problem.evaluate(x)
+    p = DesignProblem(problem.variables, problem.scenarios, rate_laws="linear",
+                      constraints=DesignLimits(travel_sigma_factors={"seat": 4.0}))
+    row = p.evaluate(x)
+    ev, _, _ = problem._evaluator("laden")
+    stroke = [o.label for o in ev.specs].index("stroke:seat")
+    seat = problem.base_model("laden").table.elements[problem.base_model("laden").table.index("seat")]
+    for sc in problem.scenarios:
+        sigma = math.sqrt(problem._mean_squares(sc.load_case, x[None], [(0, sc)])[0][0, 0, stroke])
+        key = f"scenario_margin.travel.seat.bump@{sc.label}"
+        assert base[key] - row[key] == pytest.approx(sigma / seat.bump_travel, rel=1e-9)
+    moved = [k for k in base if k.startswith("margin.") and not k.startswith("margin.travel.seat.")
+             and base[k] != row[k]]
+    assert moved == []
+    with pytest.raises(ParameterError, match="travel_sigma_factors element"):
+        DesignProblem(problem.variables, problem.scenarios,
+                      constraints=DesignLimits(travel_sigma_factors={"saet": 4.0})).catalogue()
+    with pytest.raises(ParameterError, match="travel_sigma_factors.seat"):
+        DesignLimits(travel_sigma_factors={"seat": 0.0})

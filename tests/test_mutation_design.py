@@ -236,7 +236,9 @@ _TWO = ("seat.stiffness", "fifth_wheel.damping")
 
 
 def _two_variable_problem(scenarios=None, load_cases=None):
-    return DesignProblem(default_variables(names=_TWO), scenarios, load_cases=load_cases)
+    # The linear model: the references are ``ride`` on rebuilt vehicles (the equivalent damping
+    # of damper laws and friction against them: tests/test_equivalent.py).
+    return DesignProblem(default_variables(names=_TWO), scenarios, load_cases=load_cases, rate_laws="linear")
 
 
 def test_scenario_weighted_aw_equals_single_scenario_problems():
@@ -249,7 +251,8 @@ def test_scenario_weighted_aw_equals_single_scenario_problems():
     row = p.evaluate(x)
     num = 0.0
     for s in p.scenarios:
-        single = DesignProblem(default_variables(names=_TWO), [s], load_cases={s.load_case: p.load_cases[s.load_case]})
+        single = DesignProblem(default_variables(names=_TWO), [s], load_cases={s.load_case: p.load_cases[s.load_case]},
+                               rate_laws="linear")
         aw_s = single.evaluate(x)["aw.seat"]
         assert row[f"aw.seat@{s.label}"] == pytest.approx(aw_s, rel=1e-12)
         num += s.weight * aw_s**2
@@ -333,7 +336,7 @@ def test_damping_only_variable_keeps_the_base_stiffness():
     rebuilt with that damping)."""
     s = Scenario("smooth-highway", 60.0)
     p = DesignProblem(default_variables(names=("seat.damping",)), [s],
-                      load_cases={"laden": Vehicle.reference()})
+                      load_cases={"laden": Vehicle.reference()}, rate_laws="linear")
     c = 1.7 * p.baseline()[0]
     res = ride(p.vehicle([c]), s.road, s.speed_kmh, frequencies=p.frequencies)
     assert p.evaluate([c])["aw.seat"] == pytest.approx(res.weighted_rms("seat"), rel=1e-9)
@@ -371,7 +374,8 @@ def test_weighting_of_the_objective_reaches_the_evaluator():
     from truckride.problem.design import Objective
     s = Scenario("smooth-highway", 60.0)
     lc = {"laden": Vehicle.reference()}
-    p = DesignProblem(default_variables(names=_TWO), [s], objective=Objective(weighting="Wd"), load_cases=lc)
+    p = DesignProblem(default_variables(names=_TWO), [s], objective=Objective(weighting="Wd"), load_cases=lc,
+                      rate_laws="linear")
     x = p.baseline() * np.array([1.4, 0.8])
     res = ride(p.vehicle(x), s.road, s.speed_kmh, frequencies=p.frequencies)
     assert p.evaluate(x)["aw.seat"] == pytest.approx(res.weighted_rms("seat", "Wd"), rel=1e-9)

@@ -34,7 +34,9 @@ SUBSET6 = ("seat.stiffness", "seat.damping", "cab.front_mount.stiffness", "cab.r
 
 @pytest.fixture(scope="module")
 def problem():
-    return DesignProblem()
+    # The formulations against each other and NumPy need the linear model (the symbolic ones
+    # have no equivalent damping); the NLP with it: tests/test_equivalent.py.
+    return DesignProblem(rate_laws="linear")
 
 
 @pytest.fixture(scope="module")

@@ -118,7 +118,7 @@ def small_problem():
     variables = [Variable("seat.damping", 200.0, 2000.0, "log", 3),
                  Variable("fifth_wheel.stiffness", 2.0e6, 1.6e7, "log", 3)]
     return DesignProblem(variables, [Scenario("smooth-highway", 80.0, "laden", 1.0)],
-                         load_cases={"laden": v})
+                         load_cases={"laden": v}, rate_laws="linear")
 
 
 @pytest.fixture(scope="module")
@@ -176,7 +176,7 @@ def test_least_value_is_no_worse_than_the_dense_grid(small_problem, dense_grid, 
 def default_optimum():
     """The default 12-variable problem and its optimum with no bound on another quantity."""
     from truckride.search.nlp import optimise
-    problem = DesignProblem()
+    problem = DesignProblem(rate_laws="linear")     # the NLP and SLSQP on one model, fast
     res = optimise(problem, n_starts=1)
     assert res.success, res.message
     return problem, res

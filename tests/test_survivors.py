@@ -101,8 +101,9 @@ def test_sigma_factor_multiplies_the_dynamic_stroke():
     variables = default_variables(names=("seat.stiffness", "fifth_wheel.stiffness"))
     scen = [Scenario("rough-runway", 60.0)]
     laden = {"laden": Vehicle.reference()}
-    k3 = DesignProblem(variables, scen, load_cases=laden)
-    k2 = DesignProblem(variables, scen, load_cases=laden, constraints=DesignLimits(sigma_factor=2.0))
+    k3 = DesignProblem(variables, scen, load_cases=laden, rate_laws="linear")      # against ride()
+    k2 = DesignProblem(variables, scen, load_cases=laden, constraints=DesignLimits(sigma_factor=2.0),
+                       rate_laws="linear")
     x = {"seat.stiffness": 1.3 * k3.baseline()[0], "fifth_wheel.stiffness": 0.7 * k3.baseline()[1]}
     sigma = ride(k3.vehicle(x), "rough-runway", 60.0).stroke_rms("fifth_wheel")
     model = RideModel(k3.vehicle(x))

@@ -583,13 +583,41 @@ class DesignProblem:
             mapping = self.element_map(model)
             laws = self._rate_laws(load_case)
             # The law elements vary too: their equivalent damping is a change of their c.
-            elements = sorted({m[0] for m in mapping} | set(laws), key=model.table.names.index)
+            elements = sorted({m[0] for m in mapping if m is not None} | set(laws), key=model.table.names.index)
             ev = RideEvaluator(model, self.frequencies, elements, extra_outputs=velocity_outputs(model, laws))
             kcol = [elements.index(m[0]) if m[1] == "k" else -1 for m in mapping]
             ccol = [elements.index(m[0]) if m[1] == "c" else -1 for m in mapping]
             self._cache[key] = (ev, kcol, ccol)
             self._cache[("rate_terms", load_case)] = rate_terms(ev, laws)
+            # The fixed point's iterations need the stroke velocities alone.
+            self._cache[("iterate", load_case)] = RideEvaluator(model, self.frequencies, elements,
+                                                                extra_outputs=velocity_outputs(model, laws),
+                                                                standard_outputs=False) if laws else None
         return self._cache[key]
+
+    def _sigma_start(self, load_case: str, scen) -> np.ndarray:
+        """The baseline design's RMS stroke velocities at the fixed point, (n_scenario, n_law):
+        the first guess for every design (``equivalent_mean_squares``), cached per scenario."""
+        ev, _, _ = self._evaluator(load_case)
+        terms = self.rate_terms(load_case)
+        out = []
+        for _, s in scen:
+            key = ("sigma_start", load_case, s.label)
+            if key not in self._cache:
+                _, k, c = self._changes(load_case, self.baseline()[None])
+                dk, dc = ev.absolute_to_delta(k, c)
+                ms = equivalent_mean_squares(ev, terms, [s.speed_kmh / 3.6], [s.road], dk, dc,
+                                             self.objective.weighting,
+                                             iterate_with=self._cache[("iterate", load_case)])[0]
+                self._cache[key] = np.sqrt(ms[0, 0, terms.output])
+            out.append(self._cache[key])
+        return np.array(out)
+
+    def rate_iteration(self, load_case: str, scen) -> dict:
+        """Keyword arguments of ``equivalent_mean_squares`` for a load case's scenarios (given
+        as (index, Scenario) pairs): the velocity-only evaluator and the first guess."""
+        self._evaluator(load_case)
+        return {"iterate_with": self._cache[("iterate", load_case)], "sigma_start": self._sigma_start(load_case, scen)}
 
     def _rate_laws(self, load_case: str) -> dict:
         """Element -> ElementLaw that the mean squares linearise (none with ``rate_laws="linear"``)."""
@@ -676,7 +704,7 @@ class DesignProblem:
                                                        if s.load_case == lc])
             specs = output_specs(self.base_model(lc))
             acc = [o.location for o in specs if o.quantity == ACCELERATION]
-            law_elements = self.rate_terms(lc).names
+            law_elements = list(self._rate_laws(lc))
             for j, s in enumerate(scen):
                 for e, name in enumerate(law_elements):
                     cols[f"c_eq.{name}@{s.label}"] = c_eq[:, j, e]
@@ -834,7 +862,8 @@ class DesignProblem:
         if self.element_rates_only:
             ev, k, c = self._changes(load_case, X)
             dk, dc = ev.absolute_to_delta(k, c)
-            ms, msw, c_eq = equivalent_mean_squares(ev, self.rate_terms(load_case), v, roads, dk, dc, w)
+            ms, msw, c_eq = equivalent_mean_squares(ev, self.rate_terms(load_case), v, roads, dk, dc, w,
+                                                    **self.rate_iteration(load_case, scen))
         else:
             laws = self._rate_laws(load_case)
             parts = []

@@ -254,6 +254,8 @@ class _EvaluatorTerms:
         self.dcol = np.array([k if k >= 0 else r + c for k, c in zip(kcol, ccol)])
         self.n_m = len(scen) * len(dyn.keys)
         self.laws = problem.rate_terms(load_case)
+        if len(self.laws):      # per scenario: the velocity-only evaluator and the first guess
+            self.iteration = [problem.rate_iteration(load_case, [(i, sc)]) for i, sc in enumerate(scen)]
         self._r = r
         self._last = threading.local()
 
@@ -305,7 +307,8 @@ class _EvaluatorTerms:
         own[np.arange(len(laws)), cols] = 1.0
         for j in range(n):
             v, road = self.speeds[j:j + 1], self.roads[j:j + 1]
-            c_eq = equivalent_mean_squares(self.ev, laws, v, road, dk[None], dc[None], self.weighting)[2][0, 0]
+            c_eq = equivalent_mean_squares(self.ev, laws, v, road, dk[None], dc[None], self.weighting,
+                                           **self.iteration[j])[2][0, 0]
             dcj = dc.copy()
             dcj[laws.column] += c_eq - c_lin
             a, b, da, db = self.ev.mean_squares_gradient(v, road, dk, dcj, self.weighting)

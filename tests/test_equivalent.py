@@ -263,3 +263,27 @@ def test_equivalent_path_equals_ride_on_the_vehicle_with_its_equivalent_damping(
         r = ride(rebuilt, s.road, s.speed_kmh, p.frequencies)
         assert row[f"aw.seat@{s.label}"] == pytest.approx(r.weighted_rms("seat"), rel=1e-9)
         assert row[f"fifth_wheel_stroke_rms@{s.label}"] == pytest.approx(r.stroke_rms("fifth_wheel"), rel=1e-9)
+
+
+def test_damping_change_equals_the_laws_one_by_one():
+    # damping_change evaluates every element's law in one pass over padded tables; against
+    # damper_damping and friction_damping per element (rounding: 1e-12).
+    p = DesignProblem()
+    t = p.rate_terms("laden")
+    sigma = np.array([[0.004, 0.05, 0.3, 0.21, 0.6, 0.12], [0.05, 0.2, 0.2, 0.2, 0.2, 0.2]])
+    c = t.c0 * np.array([[1.0], [1.7]])
+    delta, d_sigma, d_c = damping_change(t, sigma, c)
+    for e, law in enumerate(t.laws):
+        want, slope, dc = np.zeros(2), np.zeros(2), np.zeros(2)
+        if law.damper is not None:
+            for i in range(2):
+                unit, unit_slope = damper_damping(law.damper, sigma[i, e], 1.0)
+                want[i] += c[i, e] * unit - c[i, e]
+                slope[i] += c[i, e] * unit_slope
+                dc[i] += unit - 1.0
+        if law.friction is not None:
+            cf, sf = friction_damping(sigma[:, e], law.friction.force, law.friction.velocity_scale)
+            want, slope = want + cf, slope + sf
+        np.testing.assert_allclose(delta[:, e], want, rtol=1e-12, atol=1e-9)
+        np.testing.assert_allclose(d_sigma[:, e], slope, rtol=1e-12, atol=1e-9)
+        np.testing.assert_allclose(d_c[:, e], dc, rtol=1e-12, atol=1e-12)

@@ -27,6 +27,7 @@ End stops stay out of the frequency domain: the travel limits keep the strokes c
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 from scipy.special import ndtr
@@ -158,6 +159,30 @@ class RateTerms:
     def __len__(self) -> int:
         return len(self.names)
 
+    @cached_property
+    def tables(self) -> dict:
+        """The laws as arrays over the elements, for ``damping_change`` in one pass: damper
+        breakpoints (n, P, padded by repeating the last, a piece of no width) and slopes
+        (n, P + 1) at c = 1 for bilinear laws, which ``scale`` marks; friction force and
+        velocity scale (0 and 1 without friction)."""
+        n = len(self.laws)
+        pts = [law.damper.tabulated(1.0) if law.damper is not None else (np.zeros(1), np.zeros(1))
+               for law in self.laws]
+        width = max(len(v) for v, _ in pts) if n else 1
+        V, S = np.zeros((n, width)), np.zeros((n, width + 1))
+        for e, (law, (v, F)) in enumerate(zip(self.laws, pts)):
+            if law.damper is None:
+                continue
+            lo, hi = law.damper.slopes(1.0)
+            V[e] = np.concatenate([v, np.full(width - len(v), v[-1])])
+            S[e] = np.concatenate([[lo], np.diff(F) / np.diff(v), np.zeros(width - len(v)), [hi]])
+        return {"V": V, "S": S,
+                "damper": np.array([law.damper is not None for law in self.laws]),
+                "scale": np.array([law.damper is not None and law.damper.kind == "bilinear" for law in self.laws]),
+                "force": np.array([law.friction.force if law.friction is not None else 0.0 for law in self.laws]),
+                "vs": np.array([law.friction.velocity_scale if law.friction is not None else 1.0
+                                for law in self.laws])}
+
 
 def velocity_outputs(model: RideModel, names) -> list[OutputSpec]:
     """Stroke-velocity outputs v = s (d^T X) of the named elements (for ``RideEvaluator``)."""
@@ -205,19 +230,24 @@ def damping_change(terms: RateTerms, sigma, c_linear):
         table replaces it: -1, friction adds to it: 0).
     """
     sigma, c_linear = np.asarray(sigma, dtype=float), np.asarray(c_linear, dtype=float)
-    delta, d_sigma, d_c = np.zeros(sigma.shape), np.zeros(sigma.shape), np.zeros(sigma.shape)
-    for e, law in enumerate(terms.laws):
-        if law.damper is not None:
-            bilinear = law.damper.kind == "bilinear"
-            unit, unit_slope = damper_damping(law.damper, sigma[..., e], 1.0)
-            scale = c_linear[..., e] if bilinear else 1.0
-            delta[..., e] += scale * unit - c_linear[..., e]
-            d_sigma[..., e] += scale * unit_slope
-            d_c[..., e] += (unit if bilinear else 0.0) - 1.0
-        if law.friction is not None:
-            c_f, slope = friction_damping(sigma[..., e], law.friction.force, law.friction.velocity_scale)
-            delta[..., e] += c_f
-            d_sigma[..., e] += slope
+    t = terms.tables
+    # Damper laws (damper_damping, all elements at once): E[F'] at c = 1 for bilinear laws.
+    x = np.clip(t["V"] / np.maximum(sigma, 1e-300)[..., None], -40.0, 40.0)                 # (..., n, P)
+    edge = np.zeros(x.shape[:-1] + (1,))
+    cdf = np.concatenate([edge, ndtr(x), edge + 1.0], axis=-1)
+    xphi = np.concatenate([edge, x * np.exp(-0.5 * x**2) / _SQRT_2PI, edge], axis=-1)
+    unit = np.sum(t["S"] * np.diff(cdf, axis=-1), axis=-1)
+    unit_slope = -np.sum(t["S"] * np.diff(xphi, axis=-1), axis=-1) / sigma
+    scale = np.where(t["scale"], c_linear, 1.0)
+    damper = t["damper"]
+    delta = np.where(damper, scale * unit - c_linear, 0.0)
+    d_sigma = np.where(damper, scale * unit_slope, 0.0)
+    d_c = np.where(damper, np.where(t["scale"], unit, 0.0) - 1.0, 0.0)
+    friction = t["force"] > 0
+    if friction.any():
+        c_f, slope = friction_damping(sigma[..., friction], t["force"][friction], t["vs"][friction])
+        delta[..., friction] += c_f
+        d_sigma[..., friction] += slope
     return delta, d_sigma, d_c
 
 

@@ -123,7 +123,8 @@ def test_problem_pickles_and_config_round_trip(problem, baseline):
     cfg = problem.to_config()
     again = DesignProblem.from_config({"variables": cfg["variables"],
                                        "scenarios": [{k: s[k] for k in ("road", "speed_kmh", "load_case", "weight")}
-                                                     for s in cfg["scenarios"]]})
+                                                     for s in cfg["scenarios"]], "model": cfg["model"]})
+    assert again.rate_laws == problem.rate_laws == "linear"
     assert again.evaluate(again.baseline())["objective"] == pytest.approx(baseline["objective"], rel=1e-12)
 
 

@@ -200,12 +200,14 @@ def test_grid_table_independent_of_chunk_size_and_workers(grid_reference, tmp_pa
     """The 12-design table is the same whatever the chunk size and however many worker
     processes compute it: bit for bit for the workers (each chunk is the same computation
     wherever it runs); to 1e-12 across chunk sizes (a chunk of one design sums in another
-    order in the statics, one ulp)."""
+    order in the statics, one ulp), or 1e-14 absolute: margins are O(1) fractions of their
+    limits, and a margin near zero is the difference of two O(1) numbers, whose ulps 1e-12
+    relative to it would not admit."""
     problem, ref = grid_reference
     out = tmp_path_factory.mktemp("grid")
     res = run_grid(problem, out, chunk_size=chunk_size, n_jobs=n_jobs, progress=False)
     assert res.chunks_evaluated == -(-12 // chunk_size)
-    pd.testing.assert_frame_equal(res.table, ref, check_exact=False, rtol=1e-12, atol=0)
+    pd.testing.assert_frame_equal(res.table, ref, check_exact=False, rtol=1e-12, atol=1e-14)
     if n_jobs == 2:
         seq = run_grid(problem, tmp_path_factory.mktemp("seq"), chunk_size=chunk_size, progress=False)
         pd.testing.assert_frame_equal(res.table, seq.table, check_exact=True)

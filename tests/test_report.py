@@ -353,8 +353,9 @@ def test_front_quantities_within_evaluator_accuracy():
     """The accuracy EVALUATOR_ACCURACY claims for each front quantity holds: default grid against
     a 4,000-node reference at the baseline and random designs of the default design space (their
     mount damping ratios reach ~0.015, the hard case for the quadrature). Measured worst: seat
-    1.5e-4, components 7e-5, RMS fifth-wheel stroke 5.3e-4, dlc_max 1.6e-3; the static coupling
-    height change is identical on both grids."""
+    4e-4, components 7e-5, RMS fifth-wheel stroke 1.1e-3, dlc_max 1.5e-3 (with the equivalent
+    damping of the damper laws and friction, the default); the static coupling height change is
+    identical on both grids."""
     from truckride.problem.design import DesignProblem
     from truckride.physics.response import FrequencyGrid
     p0 = DesignProblem()

@@ -150,13 +150,15 @@ def margins_of(metrics: dict) -> dict[str, float]:
 #: objective of a_w): 0.1 %, measured 0.04 % at worst (tests/test_response.py,
 #: test_default_grid_accuracy and test_grid_accuracy_across_design_space); components' a_w over
 #: the design space: 1 %, measured 0.4 % (test_grid_accuracy_across_design_space); RMS
-#: fifth-wheel stroke and dynamic load coefficient: 0.1 % and 0.3 % (tests/test_report.py,
+#: fifth-wheel stroke and dynamic load coefficient: 0.2 % and 0.3 %, measured 0.11 % and 0.15 %
+#: with the equivalent damping of the damper laws (which lowers the axles' damping on rough
+#: roads, sharpening their resonances; 0.05 % without) (tests/test_report.py,
 #: test_front_quantities_within_evaluator_accuracy). The coupling height change is static, a
 #: direct linear solve: round-off only, 1e-6 is generous. A front whose points differ by less
 #: than this in either quantity shows no trade-off the evaluator can resolve
 #: (docs/physics.md#frequency-grid).
 EVALUATOR_ACCURACY = {"aw.seat": 1e-3, "objective": 1e-3, "aw.components": 1e-2,
-                      "fifth_wheel_stroke_rms": 1e-3, "dlc_max": 3e-3, "coupling_height_change": 1e-6}
+                      "fifth_wheel_stroke_rms": 2e-3, "dlc_max": 3e-3, "coupling_height_change": 1e-6}
 
 
 def relative_spread(values) -> float:

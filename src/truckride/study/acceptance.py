@@ -15,7 +15,7 @@ again from the chosen design and its own starts. This repeats up to ``rounds`` t
 no element is struck more often than in the baseline. The criterion: over the scenario roads
 the chosen design touches no end stop more often than the current vehicle does.
 
-``[acceptance]`` study section: ``enabled``, ``rounds`` (default 3), ``sigma_step`` (0.5).
+``[acceptance]`` study section: ``enabled``, ``rounds`` (default 4), ``sigma_step`` (0.5).
 The rounds are written to ``acceptance/rounds.csv`` and the report.
 """
 from __future__ import annotations
@@ -32,10 +32,11 @@ from truckride.physics.nonlinear import simulate_nonlinear
 from truckride.physics.profiles import synthesised_input
 from truckride.runlock import to_csv_atomic
 
-#: Defaults of the ``[acceptance]`` section. Three rounds of half a sigma take k from 3 to at
-#: most 4.5: a Gaussian stroke passes 4.5 sigma once in about 3e5 cycles, so a design still
-#: struck then is struck for reasons a travel factor does not describe (say so, do not go on).
-DEFAULTS = {"enabled": True, "rounds": 3, "sigma_step": 0.5}
+#: Defaults of the ``[acceptance]`` section. Four rounds of half a sigma take k from 3 to at
+#: most 5: a Gaussian stroke passes 5 sigma on one side once in about 3.5e6 cycles (Rice), so a
+#: design still struck then is struck for reasons a travel factor does not describe (say so, do
+#: not go on). The default study's seat needs four on the class C road (results/default_study).
+DEFAULTS = {"enabled": True, "rounds": 4, "sigma_step": 0.5}
 
 
 def register_sections() -> None:

@@ -132,9 +132,10 @@ def test_equivalent_seat_ride_follows_the_time_domain_with_friction(design):
     # Two independent paths: the frequency-domain model with the equivalent damping, and the
     # time-domain model integrating the friction law itself (seat friction only, no stops or
     # damper laws), over the same exact-PSD road (a periodic synthesised profile: no sampling
-    # error in the linear case, tests/test_nonlinear.py). Measured: within 3 % (baseline) and
-    # 10 % (soft seat), where the model without friction is 9 % and 47 % off. Statistical
-    # linearisation assumes a Gaussian response; stick-slip is not, hence the bound of 15 %.
+    # error in the linear case, tests/test_nonlinear.py). Measured: 2.4 % (baseline) and 1.1 %
+    # (soft seat) below the time domain, where the model without friction is 5.4 % and 36 %
+    # below. Statistical linearisation assumes a Gaussian response; stick-slip is not, hence the
+    # bound of 15 % (the rough-road test below measures up to 11 %).
     p = DesignProblem(scenarios=[Scenario(road="smooth-highway", speed_kmh=60.0, load_case="laden")])
     x = p.baseline() if design == "baseline" else _soft_seat(p)
     predicted = p.evaluate(x)["aw.seat"]

@@ -131,7 +131,7 @@ def verify(problem, designs: dict, opts: dict, progress: bool = False):
         for el, row in r.impacts().iterrows():
             imp_rows.append({"case": case, "element": el, **row.to_dict()})
 
-    # The problem's own prediction (with its equivalent friction damping, problem.friction),
+    # The problem's own prediction (with the equivalent damping of its rate laws, problem.rate_laws),
     # which the searches optimised; "aw_linear" is the paper's linear model without friction.
     predicted = {n: problem.evaluate(designs[n]) for n in names}
     for sc in problem.scenarios:
@@ -354,8 +354,9 @@ def report_section(data):
            "over each scenario's road and over standard events. a_w linear is the frequency-domain value of "
            "the linear model without friction; the linear model on the same records agrees with it within "
            f"{DISCRETISATION_TOL:.0%}, so larger changes are the nonlinear elements' doing. a_w predicted is the "
-           "value the searches optimised: the frequency-domain model with the friction's equivalent damping "
-           "(statistical linearisation, truckride.physics.equivalent) when the problem has friction='equivalent'. ISO 2631-1 clause 6.3.3: the basic RMS method may "
+           "value the searches optimised: the frequency-domain model with the equivalent damping of the damper "
+           "laws and friction (statistical linearisation, truckride.physics.equivalent) when the problem has "
+           "rate_laws='equivalent'. ISO 2631-1 clause 6.3.3: the basic RMS method may "
            "underestimate when MTVV/a_w > 1.5, VDV/(a_w T^1/4) > 1.75 or the crest factor > 9.")
     if roads is not None:
         if "aw_predicted" not in roads.columns:

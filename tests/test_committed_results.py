@@ -165,8 +165,26 @@ def test_committed_folder_matches_what_the_code_writes(name, tmp_path):
                 args.append("--no-progress")
             load_study(script).main(args)
             omitted |= _quick_omits(script)
-    diffs = _differences(structure(RESULTS / name), structure(tmp_path), omitted)
+    committed, current = structure(RESULTS / name), structure(tmp_path)
+    _drop_sweeps_the_content_skips(committed, current)
+    diffs = _differences(committed, current, omitted)
     assert not diffs, f"results/{name} is stale (make results):\n  " + "\n  ".join(diffs)
+
+
+#: Columns of a front's table that only its sweep points carry (truckride.search.pareto).
+SWEEP_COLUMNS = {"bound", "bound_met", "iterations", "status", "wall_time_s"}
+
+
+def _drop_sweeps_the_content_skips(committed: dict, current: dict) -> None:
+    """A front the short run finds without a trade-off between its ends gets no sweep points,
+    so no ``pareto/sweeps/<front>.csv`` and none of the sweep rows' columns in its table: like a
+    front's figure, these follow the content. Drop them from the committed structure where the
+    short run wrote no sweep of that front."""
+    for f in [f for f in committed if f.startswith("pareto/sweeps/") and f not in current]:
+        del committed[f]
+        table = "pareto/" + f[len("pareto/sweeps/"):]
+        if isinstance(committed.get(table), list) and isinstance(current.get(table), list):
+            committed[table] = [c for c in committed[table] if c not in SWEEP_COLUMNS or c in current[table]]
 
 
 #: The mutation report's files (results/benchmarks/mutation.*), written by `make mutation`.

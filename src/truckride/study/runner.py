@@ -565,11 +565,16 @@ def _run(cfg, problem, out: Path, quick: bool, progress: bool, verbose: bool, re
                        wall_time_s=time.perf_counter() - t_start, stages=run.stages)
 
 
+def _baseline_candidate(problem: DesignProblem) -> Candidate:
+    """The problem's baseline design, evaluated on the problem's limits."""
+    x0 = problem.baseline()
+    return Candidate(dict(zip(problem.names, x0)), problem.evaluate(x0), "baseline")
+
+
 def _stage_baseline(run: _Run) -> Candidate:
     """The baseline's evaluation and the constraint catalogue."""
     t0 = time.perf_counter()
-    x0 = run.problem.baseline()
-    baseline = Candidate(dict(zip(run.problem.names, x0)), run.problem.evaluate(x0), "baseline")
+    baseline = _baseline_candidate(run.problem)
     run.stages["baseline"] = {"status": "done", "wall_time_s": time.perf_counter() - t0}
     _say(run.verbose, f"{run.name}: baseline objective {baseline.objective:.4g} m/s^2, "
          f"min margin {baseline.min_margin:.3g} ({baseline.metrics['binding']})")
@@ -636,9 +641,7 @@ def _stage_acceptance(run: _Run, table, chosen: Candidate, baseline: Candidate) 
             to_csv_atomic(r.limit_sensitivity, run.out / "limit_sensitivity.csv", index=False)
         run.stages["nlp"].update(objective=r.best.objective, solver_status=r.status, iterations=r.iterations,
                                  success=r.success, message=r.message, after_acceptance_round=True)
-        x0 = problem.baseline()
-        base = Candidate(dict(zip(problem.names, x0)), problem.evaluate(x0), "baseline")
-        return best_candidate([base, r.best])
+        return best_candidate([_baseline_candidate(problem), r.best])
 
     from truckride.search.nlp import optimise
     problem, new, info = acceptance.run_stage(run.problem, baseline, chosen, solve, run.cfg.get("acceptance"),
@@ -647,8 +650,7 @@ def _stage_acceptance(run: _Run, table, chosen: Candidate, baseline: Candidate) 
     run.stages["acceptance"] = info
     if problem is not run.problem:
         run.problem = problem
-        x0 = problem.baseline()
-        baseline = Candidate(dict(zip(problem.names, x0)), problem.evaluate(x0), "baseline")
+        baseline = _baseline_candidate(problem)
         _write_catalogue(problem, run.out)
         run.study.update(problem=_problem_summary(problem))
     run.save(chosen=new.to_dict(), feasible=new.feasible, baseline=baseline.to_dict())

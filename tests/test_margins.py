@@ -46,8 +46,8 @@ def test_every_defined_limit_is_evaluated(problem, row):
     c = problem.constraints
     for f in fields(DesignLimits):
         value = getattr(c, f.name)
-        if f.name in ("axle_limits", "tyre_contact", "dlc_limit"):
-            continue                       # a limit set, a switch, an alternative (tested below)
+        if f.name in ("axle_limits", "tyre_contact", "dlc_limit", "linearised_limits"):
+            continue                       # a limit set, a switch, an alternative, a list (tested below)
         if f.name == "coupling_height_m":
             assert {"constraints.coupling_height_m (lower)", "constraints.coupling_height_m (upper)"} <= settings
         elif f.name in ("sigma_factor", "travel_sigma_factors"):      # k of the travel entries
@@ -109,7 +109,7 @@ def test_numpy_and_casadi_agree_on_every_entry():
     from truckride.search.nlp import RideNLP
     names = ("seat.stiffness", "seat.damping", "cab.front_mount.stiffness", "fifth_wheel.stiffness",
              "fifth_wheel.damping", "component-2.stiffness")
-    p = DesignProblem(default_variables(names=names))
+    p = DesignProblem(default_variables(names=names), constraints=DesignLimits(linearised_limits=[_LIMIT]))
     bounds = {q: 1.0 for q in UPPER_BOUNDS}
     nlp = RideNLP(p, upper_bounds=bounds)
     assert [m.label for m in nlp.entries] == nlp.constraint_names
@@ -123,6 +123,54 @@ def test_numpy_and_casadi_agree_on_every_entry():
             else:
                 want = ref[f"scenario_margin.{m.label}" if m.scenario is not None else f"margin.{m.name}"]
             assert g[m.label] == pytest.approx(want, rel=1e-8, abs=1e-8), m.label
+
+
+#: A linearised limit on the seat: 12 - 0.004 (c - 600) - 1e-4 (k - 2000) <= 10, that is
+#: 0.004 c + 1e-4 k >= 4.6 (a made-up VDV model, with the shape the acceptance fits).
+_LIMIT = {"name": "vdv.seat.laden.hump", "value": 12.0, "limit": 10.0,
+          "at": {"seat.damping": 600.0, "seat.stiffness": 2000.0},
+          "slope": {"seat.damping": -4e-3, "seat.stiffness": -1e-4}, "unit": "m/s^1.75", "meaning": "seat VDV"}
+
+
+def test_linearised_limit_margin_by_hand_and_held_by_the_nlp():
+    from truckride.search.nlp import optimise
+    names = ("seat.stiffness", "seat.damping")
+    free = DesignProblem(default_variables(names=names), [Scenario("iso8608-C", 60.0)], rate_laws="linear")
+    p = DesignProblem(free.variables, free.scenarios, rate_laws="linear",
+                      constraints=DesignLimits(linearised_limits=[_LIMIT]))
+    assert p.to_config()["constraints"]["linearised_limits"] == [_LIMIT]
+    x = {"seat.stiffness": 3000.0, "seat.damping": 900.0}
+    row = p.evaluate(p.as_array(x))
+    vdv = 12.0 - 4e-3 * (900.0 - 600.0) - 1e-4 * (3000.0 - 2000.0)
+    assert row["margin.linearised.vdv.seat.laden.hump"] == pytest.approx((10.0 - vdv) / 10.0, rel=1e-12)
+    # The free optimum breaks the limit (asserted, so the next check bites); the NLP with the
+    # limit ends on it, and pays for it in a_w.
+    r0, r1 = optimise(free, n_starts=1), optimise(p, n_starts=1)
+    x0 = r0.best.x
+    assert 4e-3 * x0["seat.damping"] + 1e-4 * x0["seat.stiffness"] < 4.6 - 0.1
+    x1 = r1.best.x
+    assert 4e-3 * x1["seat.damping"] + 1e-4 * x1["seat.stiffness"] == pytest.approx(4.6, rel=1e-6)
+    assert r1.best.metrics["binding"] == "linearised.vdv.seat.laden.hump" and r1.best.feasible
+    assert r1.best.objective > r0.best.objective
+
+
+@pytest.mark.parametrize("change, field", [
+    ({"limit": 0.0}, r"linearised_limits\[0\]\.limit"),
+    ({"value": float("nan")}, r"linearised_limits\[0\]\.value"),
+    ({"name": "vdv seat"}, r"linearised_limits\[0\]\.name"),
+    ({"at": {"seat.damping": 600.0}}, r"linearised_limits\[0\]\.at\.seat\.stiffness"),
+    ({"slope": {"seat.damping": "steep"}}, r"linearised_limits\[0\]\.slope\.seat\.damping"),
+    ({"units": "m"}, r"linearised_limits\[0\] key"),
+])
+def test_linearised_limit_errors_name_the_field(change, field):
+    with pytest.raises(ParameterError, match=field):
+        DesignLimits(linearised_limits=[{**_LIMIT, **change}])
+    bad = {k: v for k, v in _LIMIT.items() if k != "meaning"}
+    with pytest.raises(ParameterError, match=r"linearised_limits\[0\]\.meaning"):
+        DesignLimits(linearised_limits=[bad])
+    with pytest.raises(ParameterError, match=r"linearised_limits\[0\]\.slope variable = .seat.stiffness."):
+        DesignProblem(default_variables(names=("seat.damping",)),
+                      constraints=DesignLimits(linearised_limits=[_LIMIT])).catalogue()
 
 
 def test_catalogue_order_is_fixed(problem):

@@ -206,6 +206,52 @@ def _limit(default, unit: str, doc: str):
     return field(default=default, metadata={"unit": unit, "doc": doc})
 
 
+_LINEARISED_KEYS = ("name", "value", "limit", "at", "slope", "unit", "meaning")
+
+
+def _check_linearised(limits) -> list[dict]:
+    """``constraints.linearised_limits`` checked and copied (numbers as floats)."""
+    fld = "constraints.linearised_limits"
+    if not isinstance(limits, (list, tuple)):
+        raise ParameterError(fld, limits, "must be a list of tables (name, value, limit, at, slope, unit, meaning)")
+    out = []
+    for i, lim in enumerate(limits):
+        here = f"{fld}[{i}]"
+        if not isinstance(lim, dict):
+            raise ParameterError(here, lim, "must be a table with keys " + ", ".join(_LINEARISED_KEYS))
+        for key in lim:
+            if key not in _LINEARISED_KEYS:
+                raise unknown_name_error(f"{here} key", key, _LINEARISED_KEYS)
+        for key in _LINEARISED_KEYS:
+            if key not in lim:
+                raise ParameterError(f"{here}.{key}", None, "is missing")
+        name = lim["name"]
+        if not isinstance(name, str) or not name or not all(ch.isalnum() or ch in ".-_" for ch in name):
+            raise ParameterError(f"{here}.name", name, "must be a non-empty name of letters, digits and .-_")
+        for key, positive in (("value", False), ("limit", True)):
+            v = lim[key]
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or (positive and v <= 0):
+                raise ParameterError(f"{here}.{key}", v, "must be a finite number" + (" > 0" if positive else ""))
+        for key in ("at", "slope"):
+            table = lim[key]
+            if not isinstance(table, dict) or not table:
+                raise ParameterError(f"{here}.{key}", table, "must be a table of variable name -> number")
+            for n, v in table.items():
+                if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+                    raise ParameterError(f"{here}.{key}.{n}", v, "must be a finite number")
+        missing = [n for n in lim["slope"] if n not in lim["at"]]
+        if missing:
+            raise ParameterError(f"{here}.at.{missing[0]}", None, "is missing: every slope variable needs its at value")
+        for key in ("unit", "meaning"):
+            if not isinstance(lim[key], str):
+                raise ParameterError(f"{here}.{key}", lim[key], "must be a string")
+        out.append({"name": name, "value": float(lim["value"]), "limit": float(lim["limit"]),
+                    "at": {str(n): float(v) for n, v in lim["at"].items()},
+                    "slope": {str(n): float(v) for n, v in lim["slope"].items()},
+                    "unit": lim["unit"], "meaning": lim["meaning"]})
+    return out
+
+
 @dataclass(frozen=True)
 class DesignLimits:
     """Limits of the design problem, each with what it stands for (the margins themselves are
@@ -259,6 +305,13 @@ class DesignLimits:
     dlc_limit : float, optional
         Instead of ``tyre_sigma_factor``, DLC <= this limit (e.g. a road-friendliness target).
         A scenario may set its own.
+    linearised_limits : list of dict
+        Limits on quantities only the time domain gives, each as a first-order model of the
+        design variables about a design: ``value + sum(slope[v] * (x[v] - at[v])) <= limit``.
+        Keys: ``name`` (letters, digits, ``.-_``), ``value``, ``limit`` (> 0), ``at`` and
+        ``slope`` (variable name -> number), ``unit``, ``meaning``. Default none. A study's
+        time-domain acceptance adds one for each event on which the chosen design's seat VDV
+        exceeds the baseline's (``truckride.study.acceptance``; docs/constraints.md).
     """
 
     axle_limits: Any = _limit("us-federal", "", "legal static axle-load limits: us-federal, eu-96-53, "
@@ -278,6 +331,8 @@ class DesignLimits:
                                       "below the static load")
     dlc_limit: float | None = _limit(None, "", "instead of tyre_sigma_factor: RMS dynamic tyre force / "
                                      "static load at most this")
+    linearised_limits: list = _limit([], "", "limits on time-domain quantities (an event's VDV) as a linear "
+                                     "model of the design variables: value + slope . (x - at) <= limit")
 
     def __post_init__(self):
         for name in ("coupling_height_change_m", "rear_deck_height_change_m", "trailer_pitch_deg",
@@ -310,6 +365,7 @@ class DesignLimits:
             _check_dlc("constraints.dlc_limit", self.dlc_limit)
             object.__setattr__(self, "dlc_limit", float(self.dlc_limit))
         object.__setattr__(self, "axle_limits", limit_set(self.axle_limits))
+        object.__setattr__(self, "linearised_limits", _check_linearised(self.linearised_limits))
 
 
 def _check_dlc(name: str, value) -> None:
@@ -737,8 +793,10 @@ class DesignProblem:
             change = np.maximum(change, np.abs(view.heights["coupling"] - static[first].heights["coupling"]))
         cols["coupling_height_change"] = change
         margins: dict[str, np.ndarray] = {}
+        design = {n: X[:, j] for j, n in enumerate(self.names)}
         for m in catalogue:
-            value = m.margin(Views(static, sigma.get(m.scenario.label) if m.scenario is not None else None, aw))
+            value = m.margin(Views(static, sigma.get(m.scenario.label) if m.scenario is not None else None, aw,
+                                   design))
             value = np.asarray(value, dtype=float)
             if value.shape != (nd,):  # a constant margin; broadcast_to costs 15 us, most need none
                 value = np.broadcast_to(value, (nd,))

@@ -32,6 +32,9 @@ docs/constraints.md, "Limits"):
 * ``tyre_contact.<axle>``: k sigma of the dynamic tyre force below the static tyre load
   (DLC <= 1/k), or DLC <= a stated limit, per scenario.
 * ``bound.<quantity>...``: upper bounds a Pareto sweep adds (``UPPER_BOUNDS``).
+* ``linearised.<name>``: a limit on a quantity only the time domain gives (an event's VDV), as a
+  linear model of the design variables about a design (``constraints.linearised_limits``; the
+  time-domain acceptance writes them, ``truckride.study.acceptance``).
 """
 from __future__ import annotations
 
@@ -77,9 +80,9 @@ class Margin:
     ----------
     name : str
         Margin name (``margin.<name>`` in evaluation tables).
-    kind : {"static", "dynamic", "aggregate"}
-        What ``value`` reads: the static views only, a scenario's RMS responses as well, or the
-        scenario-weighted a_w.
+    kind : {"static", "dynamic", "aggregate", "design"}
+        What ``value`` reads: the static views only, a scenario's RMS responses as well, the
+        scenario-weighted a_w, or the design variables themselves.
     value : callable
         ``value(views) -> quantity`` in ``unit``; works on floats, arrays and CasADi symbols.
     limit, sense, scale : float, int, float
@@ -145,11 +148,14 @@ class Views:
         For a dynamic entry: (quantity, location) -> RMS of that output on the scenario.
     aw : dict or None
         Location -> scenario-weighted RMS a_w (aggregate entries).
+    design : dict or None
+        Variable name -> its value (design entries).
     """
 
     static: dict
     sigma: dict | None = None
     aw: dict | None = None
+    design: dict | None = None
 
 
 @dataclass
@@ -210,6 +216,29 @@ def build_catalogue(problem, upper_bounds: dict | None = None) -> list[Margin]:
             if c.tyre_contact:
                 out += _tyre_entries(problem, vehicle, lc, s)
     out += _bound_entries(problem, upper_bounds or {})
+    out += _linearised_entries(problem, c.linearised_limits)
+    return out
+
+
+def _linearised_entries(problem, limits) -> list[Margin]:
+    """Entries of ``constraints.linearised_limits``: value + sum slope_i (x_i - at_i) <= limit.
+
+    A first-order Taylor model (a cutting plane, Kelley 1960, "The cutting-plane method for
+    solving convex programs") of a quantity the frequency domain cannot give, fitted where the
+    time domain measured it; it is trusted near ``at`` only, which is why the acceptance measures
+    again at every new optimum.
+    """
+    out = []
+    for i, lim in enumerate(limits):
+        unknown = [n for n in lim["slope"] if n not in problem.names]
+        if unknown:
+            raise unknown_name_error(f"constraints.linearised_limits[{i}].slope variable", unknown[0], problem.names)
+
+        def value(v, lim=lim):
+            return lim["value"] + sum(g * (v.design[n] - lim["at"][n]) for n, g in lim["slope"].items())
+        out.append(Margin(f"linearised.{lim['name']}", "design", value, lim["limit"], 1, lim["limit"],
+                          lim["unit"], "constraints.linearised_limits", lim["meaning"],
+                          per=(0.01 * lim["limit"], "1 % of the limit"), part=f"linearised.{lim['name']}#{i}"))
     return out
 
 

@@ -176,8 +176,9 @@ class RideNLP:
         objective = sum(w * terms.aw[loc] for loc, w in problem.objective.locations.items())
         # One g entry per catalogue entry, in catalogue order: the margins themselves are
         # written once, in truckride.problem.margins.
+        design = {n: x[j] for j, n in enumerate(problem.names)}
         g = [entry.margin(Views(terms.static, terms.sigma.get(entry.scenario.label) if entry.scenario else None,
-                                terms.aw)) for entry in catalogue]
+                                terms.aw, design)) for entry in catalogue]
         #: The catalogue entry of every g entry.
         self.entries: list[Margin] = catalogue
         self.constraint_names = [entry.label for entry in catalogue]

@@ -155,32 +155,23 @@ def verify(problem, designs: dict, opts: dict, progress: bool = False):
             print(f"  verification {sc.label}: {len(names)} design(s), {opts['length_m']:g} m "
                   f"({time.perf_counter() - t0:.1f} s)", flush=True)
 
-    load_cases = list(dict.fromkeys(sc.load_case for sc in problem.scenarios))
-    for spec in opts["events"]:
-        ev: Event = spec["event"]
-        for lc in load_cases:
-            vehicles = [problem.vehicle(designs[n], lc) for n in names]
-            wheelbase = vehicles[0].axles[-1].x - vehicles[0].axles[0].x
-            length = ev.end + wheelbase + spec["speed_kmh"] / 3.6 * opts["settle_s"]
-            road = EventRoad([ev], length)
-            results = simulate_nonlinear(vehicles, road, spec["speed_kmh"])
-            case = f"{lc}:{spec['name']}@{spec['speed_kmh']:g}"
-            for n, r in zip(names, results):
-                s = r.summary(loc)
-                ev_rows.append({"design": n, "event": spec["name"], "load_case": lc, "case": case,
-                                "speed_kmh": spec["speed_kmh"], "peak_acc": s["peak_acc"],
-                                "peak_aw": float(r.weighted[loc].abs().max()), "vdv": s["vdv"], "mtvv": s["mtvv"],
-                                "crest_factor": s["crest_factor"], "impacts": s["impacts"],
-                                "peak_stop_force_N": s["peak_stop_force_N"], "max_jerk": s["max_jerk"],
-                                "loss_of_contact_max": s["loss_of_contact_max"], "duration_s": s["duration_s"],
-                                "basic_method_not_enough_at": _rule_locations(r)})
-                start = len(imp_rows)
-                impacts(r, case)
-                for row in imp_rows[start:]:
-                    row["design"] = n
-            peak = max(r.peak(loc) for r in results)
-            if peak > worst[1]:
-                worst = ((case, results), peak)
+    for spec, lc, case, results in event_runs(problem, designs, opts):
+        for n, r in zip(names, results):
+            s = r.summary(loc)
+            ev_rows.append({"design": n, "event": spec["name"], "load_case": lc, "case": case,
+                            "speed_kmh": spec["speed_kmh"], "peak_acc": s["peak_acc"],
+                            "peak_aw": float(r.weighted[loc].abs().max()), "vdv": s["vdv"], "mtvv": s["mtvv"],
+                            "crest_factor": s["crest_factor"], "impacts": s["impacts"],
+                            "peak_stop_force_N": s["peak_stop_force_N"], "max_jerk": s["max_jerk"],
+                            "loss_of_contact_max": s["loss_of_contact_max"], "duration_s": s["duration_s"],
+                            "basic_method_not_enough_at": _rule_locations(r)})
+            start = len(imp_rows)
+            impacts(r, case)
+            for row in imp_rows[start:]:
+                row["design"] = n
+        peak = max(r.peak(loc) for r in results)
+        if peak > worst[1]:
+            worst = ((case, results), peak)
 
     hist = None
     if worst[0] is not None:
@@ -199,6 +190,34 @@ def verify(problem, designs: dict, opts: dict, progress: bool = False):
     if len(imp):
         imp = imp[["design", "case", "element"] + [c for c in imp.columns if c not in ("design", "case", "element")]]
     return pd.DataFrame(roads), pd.DataFrame(ev_rows), imp, hist
+
+
+def event_runs(problem, designs: dict, opts: dict):
+    """Simulate ``designs`` ({name: design}) over each event, in every load case of the scenarios.
+
+    Yields
+    ------
+    spec, load_case, case, results
+        The event's options (``options(...)["events"]`` entry), the load case, the case label
+        ``<load case>:<event>@<speed>`` and one :func:`simulate_nonlinear` result per design, in
+        the order of ``designs``.
+    """
+    names = list(designs)
+    load_cases = list(dict.fromkeys(sc.load_case for sc in problem.scenarios))
+    for spec in opts["events"]:
+        ev: Event = spec["event"]
+        for lc in load_cases:
+            vehicles = [problem.vehicle(designs[n], lc) for n in names]
+            length = event_record_m(ev, spec["speed_kmh"], vehicles[0], opts["settle_s"])
+            results = simulate_nonlinear(vehicles, EventRoad([ev], length), spec["speed_kmh"])
+            yield spec, lc, f"{lc}:{spec['name']}@{spec['speed_kmh']:g}", results
+
+
+def event_record_m(event: Event, speed_kmh: float, vehicle, settle_s: float) -> float:
+    """Length of an event's record, m: until the last axle has left the event and the body has
+    settled for ``settle_s``."""
+    wheelbase = vehicle.axles[-1].x - vehicle.axles[0].x
+    return event.end + wheelbase + speed_kmh / 3.6 * settle_s
 
 
 def _rule_locations(r) -> str:

@@ -160,9 +160,11 @@ def test_the_run_time_threshold_asks_on_the_estimate_alone(capsys, tmp_path, mon
                  "[search.nlp]\nenabled = false\n[search.pareto]\nenabled = false\n")
     n_designs = 9
     for factor, asks in ((1.01, True), (0.99, False)):
-        rates = {"s_per_design": factor * runner.CONFIRM_ABOVE_S / n_designs, "s_per_batch": 0.0,
-                 "npz_bytes_per_design": 1.0, "csv_bytes_per_design": 1.0, "s_per_iteration": None,
-                 "s_per_solve": 0.0}
+        # The grid alone takes the estimate across the threshold (the report adds REPORT_S, the
+        # time domain nothing at a rate of 0).
+        rates = {"s_per_design": (factor * runner.CONFIRM_ABOVE_S - runner.REPORT_S) / n_designs,
+                 "s_per_batch": 0.0, "npz_bytes_per_design": 1.0, "csv_bytes_per_design": 1.0,
+                 "s_per_iteration": None, "s_per_solve": 0.0, "s_per_sim_s": 0.0}
         monkeypatch.setattr(runner, "measure_rates", lambda problem, nlp=True, rates=rates: rates)
         code, out, _ = run(capsys, "study", "check", f)
         assert code == 0 and ("will ask for --yes" in out) == asks, out
@@ -182,11 +184,18 @@ def test_estimate_adds_each_chunk_and_solve_fixed_cost():
 
     from truckride.search.grid import default_chunk_size
     from truckride.study.runner import TYPICAL_IPOPT_ITERATIONS, estimate
+    from truckride.study.runner import REPORT_S
     rates = {"s_per_design": 3e-4, "s_per_batch": 0.02, "npz_bytes_per_design": 2000.0,
-             "csv_bytes_per_design": 5000.0, "s_per_iteration": 0.01, "s_per_solve": 0.1}
+             "csv_bytes_per_design": 5000.0, "s_per_iteration": 0.01, "s_per_solve": 0.1, "s_per_sim_s": 0.05}
     p = {"scenarios": 4, "grid_designs": 531441, "nlp_starts": 4, "pareto_solves": 52,
+         "sim_s": {"verification": 400.0, "acceptance_once": 200.0, "acceptance_round": 500.0}, "acceptance_rounds": 2,
          "grid": {"n_jobs": 1}, "nlp": {"n_jobs": 1, "max_iter": 200}, "pareto": {"n_jobs": 1, "max_iter": 10}}
     est = estimate(p, rates)
+    # The time domain at its rate; each acceptance round also solves the NLP again.
+    assert est["verification_s"] == pytest.approx(400.0 * 0.05, rel=1e-12)
+    assert est["acceptance_s"] == pytest.approx((200.0 + 2 * 500.0) * 0.05 + 2 * est["nlp_s"], rel=1e-12)
+    assert est["total_s"] == pytest.approx(est["grid_s"] + est["nlp_s"] + est["pareto_s"] + est["acceptance_s"]
+                                           + est["verification_s"] + REPORT_S, rel=1e-12)
     chunks = math.ceil(531441 / default_chunk_size(531441, 4))
     assert est["grid_s"] == pytest.approx(chunks * 0.02 + 531441 * 3e-4, rel=1e-12)
     assert est["nlp_s"] == pytest.approx(4 * (0.1 + TYPICAL_IPOPT_ITERATIONS * 0.01), rel=1e-12)
@@ -194,6 +203,33 @@ def test_estimate_adds_each_chunk_and_solve_fixed_cost():
     assert est["grid_bytes"] == pytest.approx(531441 * 2 * 2000.0)       # over CSV_MAX_DESIGNS: npz twice
     small = estimate({**p, "grid_designs": 729}, rates)
     assert small["grid_bytes"] == pytest.approx(729 * (2000.0 + 2 * 5000.0))   # chunks carry CSV rows
+
+
+def test_plan_counts_the_time_domain_design_seconds():
+    """The simulated design-seconds of the verification and the acceptance, against the sums
+    written out: each scenario road over its length at its speed, each event (with the
+    wheelbase and the settling time) in each load case; an acceptance round adds the chosen
+    design and, for the VDV limits, the forward differences of every variable over the events."""
+    from truckride.study.runner import TYPICAL_ACCEPTANCE_ROUNDS, build_problem, load_study, plan
+    from truckride.study.verification import EVENT_START_M
+    cfg, base = load_study(STUDIES / "default_study.toml")
+    problem = build_problem(cfg, base)
+    p = plan(cfg, problem)
+    roads = sum(1000.0 / (sc.speed_kmh / 3.6) for sc in problem.scenarios)
+    wb = problem.base_vehicle.axles[-1].x - problem.base_vehicle.axles[0].x
+    hump = (EVENT_START_M + 3.7 + wb) / (30 / 3.6) + 3.0
+    pothole = (EVENT_START_M + 1.0 + wb) / (60 / 3.6) + 3.0
+    events = 2 * (hump + pothole)                                   # laden and unladen
+    assert p["sim_s"]["verification"] == pytest.approx(2 * (roads + events), rel=1e-12)
+    assert p["sim_s"]["acceptance_once"] == pytest.approx(roads + events, rel=1e-12)
+    assert p["sim_s"]["acceptance_round"] == pytest.approx(roads + events + 13 * events, rel=1e-12)
+    assert p["acceptance_rounds"] == TYPICAL_ACCEPTANCE_ROUNDS and p["uq_stages"] == []
+    off = plan({**cfg, "acceptance": {"events": False}, "verification": {"length_m": 500.0}}, problem)
+    assert off["sim_s"]["acceptance_round"] == pytest.approx(roads / 2 + events, rel=1e-12)
+    none = plan({**cfg, "verification": {"enabled": False}}, problem)
+    assert none["sim_s"]["verification"] == 0 and none["acceptance_rounds"] == 0
+    robust, _ = load_study(STUDIES / "robust_study.toml")
+    assert plan(robust, build_problem(robust, base))["uq_stages"] == ["robust", "exposure", "sensitivity"]
 
 
 def test_study_init_writes_a_file_that_checks(capsys, tmp_path):

@@ -304,7 +304,7 @@ def _check_study(path, quick: bool):
     from truckride.study.runner import build_problem, estimate, load_study, measure_rates, plan
     cfg, base = load_study(path, quick)
     problem = build_problem(cfg, base)
-    p = plan(cfg, problem)
+    p = plan(cfg, problem, quick)
     rates = measure_rates(problem, nlp=p["nlp_starts"] > 0)
     return cfg, p, estimate(p, rates), rates
 
@@ -353,7 +353,7 @@ def cmd_study_run(args) -> int:
 
 
 def cmd_study_check(args) -> int:
-    from truckride.study.runner import TYPICAL_IPOPT_ITERATIONS
+    from truckride.study.runner import TYPICAL_ACCEPTANCE_ROUNDS, TYPICAL_IPOPT_ITERATIONS
     cfg, p, est, rates = _check_study(args.file, args.quick)
     name = cfg.get("study", {}).get("name", "study")
     print(f"{args.file}: valid study {name!r}{' (quick settings)' if args.quick else ''}")
@@ -365,13 +365,20 @@ def cmd_study_check(args) -> int:
                                             " (disabled)"))
     print(f"  NLP: {p['nlp_starts']} IPOPT start(s), max_iter {p['nlp']['max_iter']}")
     print(f"  Pareto: {p['pareto_fronts']} front(s), {p['pareto_solves']} IPOPT solves")
+    if p["sim_s"]["verification"]:
+        print(f"  time domain: {p['sim_s']['verification'] / 2:.0f} s of motion per design to verify, "
+              f"{p['sim_s']['acceptance_round']:.0f} design-seconds per acceptance round")
     it = rates["s_per_iteration"]
     print(f"measured here: {rates['s_per_design'] * 1e3:.2f} ms per design evaluation "
           f"(+ {rates['s_per_batch'] * 1e3:.0f} ms per batch)"
-          + (f", {it * 1e3:.1f} ms per IPOPT iteration (+ {rates['s_per_solve'] * 1e3:.0f} ms per solve)" if it else ""))
+          + (f", {it * 1e3:.1f} ms per IPOPT iteration (+ {rates['s_per_solve'] * 1e3:.0f} ms per solve)" if it else "")
+          + f", {rates['s_per_sim_s']:.3f} s per simulated second per design in the time domain")
     print(f"estimated run time: {_fmt_s(est['total_s'])} (grid {_fmt_s(est['grid_s'])}, NLP {_fmt_s(est['nlp_s'])}, "
-          f"Pareto {_fmt_s(est['pareto_s'])}; IPOPT solves taken at min(max_iter, "
-          f"{TYPICAL_IPOPT_ITERATIONS}) iterations)")
+          f"acceptance {_fmt_s(est['acceptance_s'])} in {p['acceptance_rounds']} round(s), "
+          f"Pareto {_fmt_s(est['pareto_s'])}, verification {_fmt_s(est['verification_s'])}, report "
+          f"{_fmt_s(est['report_s'])}; IPOPT solves taken at min(max_iter, {TYPICAL_IPOPT_ITERATIONS}) "
+          f"iterations, acceptance at up to {TYPICAL_ACCEPTANCE_ROUNDS} rounds"
+          + (f"; not counted: {', '.join(p['uq_stages'])}" if p["uq_stages"] else "") + ")")
     print(f"grid files on disk (chunks and table): about {est['grid_bytes'] / 1e6:.1f} MB")
     over = _over_thresholds(est)
     if over:

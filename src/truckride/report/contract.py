@@ -41,6 +41,11 @@ All paths relative to the results folder; every file is optional.
 ``modes.csv``
     ``design``, ``load_case``, ``mode``, ``frequency_hz``, ``damping_ratio``,
     ``dominant_dof``, ``energy_share``.
+``changes.csv``
+    One row per variable, the chosen design with that variable back at its baseline value
+    (:mod:`truckride.study.changes`): ``variable``, ``baseline``, ``chosen``, ``ratio``,
+    ``at_bound``, ``objective_chosen``, ``objective_reset``, ``change_pct``, ``feasible_reset``,
+    ``binding_reset``, ``min_margin_reset``.
 ``provenance.json``
     ``truckride.provenance.provenance()``.
 ``verification/``
@@ -110,6 +115,7 @@ def load_results(results_dir: str | Path) -> dict[str, Any]:
         "constraints": read_csv(d / "constraints.csv"),
         "sensitivity": read_csv(d / "limit_sensitivity.csv"),
         "modes": read_csv(d / "modes.csv"),
+        "changes": read_csv(d / "changes.csv"),
         "provenance": read_json(d / "provenance.json"),
     }
 

@@ -76,9 +76,9 @@ def conclusion(data) -> list[str]:
     if trade:
         out.append(f"Best {comfort_name} on each Pareto front without a worse value of the other quantity "
                    "than the baseline's: " + "; ".join(trade) + ".")
-    from truckride.study import acceptance
+    from truckride.study import acceptance, changes
     from truckride.study.verification import report_summary
-    return out + acceptance.report_summary(data) + report_summary(data)
+    return out + changes.report_summary(data) + acceptance.report_summary(data) + report_summary(data)
 
 
 def section_problem(data) -> Section:

@@ -57,13 +57,13 @@ def write_report(results_dir: str | Path, title: str | None = None) -> tuple[Pat
 def _sections(data) -> tuple[list[Section], list[Figure]]:
     """Every section the results folder has inputs for, in report order, and their figures."""
     from truckride.report.sections_uq import SECTIONS as UQ_SECTIONS   # present only where the study ran them
-    from truckride.study import acceptance
+    from truckride.study import acceptance, changes
     from truckride.study.verification import report_section
     sections: list[Section] = []
     figures: list[Figure] = []
-    for make in (section_problem, section_designs, section_limits, section_fronts, section_parallel,
-                 section_bands, acceptance.report_section, report_section, section_margins, section_modes, *UQ_SECTIONS, section_search,
-                 section_provenance):
+    for make in (section_problem, section_designs, changes.report_section, section_limits, section_fronts,
+                 section_parallel, section_bands, acceptance.report_section, report_section, section_margins,
+                 section_modes, *UQ_SECTIONS, section_search, section_provenance):
         out = make(data)
         if out is None:
             continue

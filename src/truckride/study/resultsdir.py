@@ -96,6 +96,8 @@ def check_results(results_dir: str | Path) -> dict:
     if "details" in done:
         rows["bands.csv"] = _rows(d / "bands.csv")
         rows["modes.csv"] = _rows(d / "modes.csv")
+        if (d / "changes.csv").exists():          # folders written before it existed have none
+            rows["changes.csv"] = _rows(d / "changes.csv")
     _json(d / "provenance.json", required=False)
     return {"config_sha256": study.get("config_sha256"), "stages_done": done, "rows": rows}
 

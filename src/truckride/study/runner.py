@@ -56,7 +56,7 @@ FRONTS = tuple(FRONT_QUANTITIES)
 #: Files and folders a study writes into its results folder (what ``restart`` removes).
 RESULT_ENTRIES = ("study.json", "provenance.json", "report.html", "report.md", "bands.csv", "modes.csv",
                   "figures", "grid", "nlp", "pareto", "report_inputs.json", "constraints.csv",
-                  "limit_sensitivity.csv")
+                  "limit_sensitivity.csv", "changes.csv")
 
 
 # --------------------------------------------------------------------------- configuration
@@ -675,10 +675,12 @@ def _stage_fronts(run: _Run, table, chosen: Candidate, baseline: Candidate) -> d
 
 def _finish(run: _Run, designs: dict) -> tuple[Path, Path]:
     """Details of the two designs, the time-domain verification, provenance and the report."""
+    from truckride.study import changes
     from truckride.study.resultsdir import write_report_checked
     from truckride.study.verification import run_stage
     t0 = time.perf_counter()
     _details(run.problem, designs, run.out)
+    changes.write(run.problem, designs, run.out)
     run.stages["details"] = {"status": "done", "wall_time_s": time.perf_counter() - t0}
     run.save()
     # Verification in the time domain with the nonlinear elements (truckride.study.verification).
@@ -700,10 +702,16 @@ def _finish(run: _Run, designs: dict) -> tuple[Path, Path]:
 #: studies' starts and sweep points converged in 15-30 (results/*/nlp/history.csv,
 #: pareto/sweeps/*.csv). Estimates assume min(max_iter, this).
 TYPICAL_IPOPT_ITERATIONS = 30
+#: Acceptance rounds an estimate counts: the committed studies needed 1 or 2
+#: (results/*/acceptance/rounds.csv); a study may take up to ``[acceptance] rounds``.
+TYPICAL_ACCEPTANCE_ROUNDS = 2
+#: Seconds the report takes (figures, HTML, Markdown): 12-14 s in the committed studies
+#: (study.json, stages.report.wall_time_s).
+REPORT_S = 15.0
 #: Starts of the far-end solve of each front (the chosen design, the baseline, the grid's best).
 FAR_END_STARTS = 3
 #: ``truckride study run`` asks for ``--yes`` above this estimated run time, s: a quarter of an
-#: hour is longer than any committed study takes (the default study about 25 s), so a run
+#: hour is longer than any committed study takes (2-6 min, study.json wall_time_s), so a run
 #: that long is one the user should have planned (``truckride study check`` says how long).
 CONFIRM_ABOVE_S = 900.0
 #: ... or above this much written to disk (grid chunks and table), bytes: the committed studies
@@ -725,14 +733,18 @@ def _workers(n_jobs: int) -> int:
     return max(1, min(cpus, n_jobs if n_jobs > 0 else cpus + 1 + n_jobs))
 
 
-def plan(cfg: dict, problem: DesignProblem) -> dict:
-    """What a study will compute: designs per stage and the number of IPOPT solves.
+def plan(cfg: dict, problem: DesignProblem, quick: bool = False) -> dict:
+    """What a study will compute: designs per stage, the number of IPOPT solves and the
+    seconds of vehicle motion the time-domain stages simulate.
 
     Returns
     -------
     dict
         ``scenarios``, ``grid_designs`` (0 when disabled), ``nlp_starts``, ``pareto_solves``
-        (far-end starts and sweep points, all fronts) and the stage options.
+        (far-end starts and sweep points, all fronts), ``sim_s`` (simulated design-seconds:
+        ``verification``, ``acceptance_once`` for the baseline, ``acceptance_round`` per
+        round), ``acceptance_rounds`` (``TYPICAL_ACCEPTANCE_ROUNDS`` at most), ``uq_stages``
+        (robust, exposure and sensitivity stages the estimate leaves out) and the stage options.
     """
     from truckride.search.grid import grid_designs, level_counts
     g, n, p = (_search(cfg, s) for s in STAGES)
@@ -746,7 +758,40 @@ def plan(cfg: dict, problem: DesignProblem) -> dict:
     per_front = FAR_END_STARTS + int(p["sweep_points"]) * int(p["n_starts"])
     return {"scenarios": len(problem.scenarios), "grid_designs": grid_n, "nlp_starts": int(n["n_starts"]) if nlp_on else 0,
             "pareto_fronts": len(fronts) if nlp_on else 0, "pareto_solves": per_front * len(fronts) if nlp_on else 0,
+            **_time_domain_plan(cfg, problem, quick, nlp_on),
+            "uq_stages": _uq_stages(cfg),
             "grid": g, "nlp": n, "pareto": p}
+
+
+def _uq_stages(cfg: dict) -> list[str]:
+    """The robust, exposure and sensitivity stages a study runs (truckride.study.uq)."""
+    robust = (cfg.get("search") or {}).get("robust")
+    sens = cfg.get("sensitivity")
+    return ([name for name, on in (("robust", robust is not None and robust.get("enabled", True)),
+                                   ("exposure", "mission" in cfg),
+                                   ("sensitivity", sens is not None and sens.get("enabled", True))) if on])
+
+
+def _time_domain_plan(cfg: dict, problem: DesignProblem, quick: bool, nlp_on: bool) -> dict:
+    """Simulated design-seconds of the verification and the acceptance (:func:`plan`)."""
+    from truckride.study import acceptance, verification
+    v = verification.options(cfg.get("verification"), quick)
+    a = acceptance.options(cfg.get("acceptance"))
+    if not v["enabled"]:
+        return {"sim_s": {"verification": 0.0, "acceptance_once": 0.0, "acceptance_round": 0.0},
+                "acceptance_rounds": 0}
+    roads = sum(v["length_m"] / (sc.speed_kmh / 3.6) for sc in problem.scenarios)
+    load_cases = len({sc.load_case for sc in problem.scenarios})
+    events = load_cases * sum(verification.event_record_m(e["event"], e["speed_kmh"], problem.base_vehicle,
+                                                          v["settle_s"]) / (e["speed_kmh"] / 3.6)
+                              for e in v["events"])
+    on = a["enabled"] and nlp_on
+    # Each round simulates the chosen design, and for the VDV limits the forward differences
+    # of every variable over the events (truckride.study.acceptance.vdv_limits).
+    per_round = roads + events + (len(problem.names) + 1) * events * a["events"]
+    return {"sim_s": {"verification": 2 * (roads + events), "acceptance_once": (roads + events) if on else 0.0,
+                      "acceptance_round": per_round if on else 0.0},
+            "acceptance_rounds": min(a["rounds"], TYPICAL_ACCEPTANCE_ROUNDS) if on else 0}
 
 
 def measure_rates(problem: DesignProblem, nlp: bool = True) -> dict:
@@ -773,7 +818,7 @@ def measure_rates(problem: DesignProblem, nlp: bool = True) -> dict:
     out = {"s_per_design": per_design, "s_per_batch": max(t1 - n1 * per_design, 0.0),
            "npz_bytes_per_design": len(frame_bytes(table)) / len(table),
            "csv_bytes_per_design": len(csv_text(table)) / len(table),
-           "s_per_iteration": None, "s_per_solve": 0.0}
+           "s_per_iteration": None, "s_per_solve": 0.0, "s_per_sim_s": _sim_rate(problem)}
     if nlp and problem.element_rates_only:
         from truckride.search.nlp import optimise
         for max_iter in SOLVE_ITERATIONS:
@@ -792,13 +837,35 @@ def measure_rates(problem: DesignProblem, nlp: bool = True) -> dict:
     return out
 
 
+def _sim_rate(problem: DesignProblem) -> float:
+    """Seconds per simulated second per design of the nonlinear time-domain model, timed on two
+    copies of the baseline over the verification's first default event (the speed hump, about
+    6 s of motion) after a warm-up run."""
+    from truckride.physics.nonlinear import simulate_nonlinear
+    from truckride.physics.profiles import EventRoad
+    from truckride.study import verification
+    lc = problem.scenarios[0].load_case if problem.scenarios else problem.first_load_case
+    vehicles = [problem.vehicle(problem.baseline(), lc)] * 2
+    spec = verification.options({"events": [verification.DEFAULT_EVENTS[0]]})["events"][0]
+    length = verification.event_record_m(spec["event"], spec["speed_kmh"], vehicles[0],
+                                         verification.DEFAULTS["settle_s"])
+    for _ in range(2):                     # the first run builds the simulator
+        t0 = time.perf_counter()
+        simulate_nonlinear(vehicles, EventRoad([spec["event"]], length), spec["speed_kmh"])
+        elapsed = time.perf_counter() - t0
+    return elapsed / (len(vehicles) * length / (spec["speed_kmh"] / 3.6))
+
+
 def estimate(p: dict, rates: dict) -> dict:
     """Estimated seconds per stage and in all, and bytes written, from :func:`plan` and
     :func:`measure_rates`.
 
     The grid costs its chunks' fixed costs plus its designs' (``run_grid``'s default chunk
     size), shared by its workers. It writes every design twice: once in a chunk (``.npz``, with
-    the CSV rows too when the table is saved as CSV) and once in the table.
+    the CSV rows too when the table is saved as CSV) and once in the table. The verification
+    and the acceptance cost their simulated design-seconds at the measured rate, each
+    acceptance round an NLP solve as well; the report :data:`REPORT_S`. The robust, exposure
+    and sensitivity stages are not estimated (``plan()["uq_stages"]`` names them).
     """
     from truckride.search.grid import default_chunk_size, saved_table_format
     g, n, par = p["grid"], p["nlp"], p["pareto"]
@@ -813,5 +880,11 @@ def estimate(p: dict, rates: dict) -> dict:
     npz, csv = rates["npz_bytes_per_design"], rates["csv_bytes_per_design"]
     as_csv = n_grid > 0 and saved_table_format("auto", n_grid) == "csv"
     per_design = npz + 2 * csv if as_csv else 2 * npz
-    return {"grid_s": grid_s, "nlp_s": nlp_s, "pareto_s": par_s, "total_s": grid_s + nlp_s + par_s,
+    sim, sim_rate, rounds = p["sim_s"], rates["s_per_sim_s"], p["acceptance_rounds"]
+    verification_s = sim["verification"] * sim_rate
+    # Each round solves the NLP again from as many starts as the NLP stage.
+    acceptance_s = (sim["acceptance_once"] + rounds * sim["acceptance_round"]) * sim_rate + rounds * nlp_s
+    total = grid_s + nlp_s + par_s + acceptance_s + verification_s + REPORT_S
+    return {"grid_s": grid_s, "nlp_s": nlp_s, "pareto_s": par_s, "acceptance_s": acceptance_s,
+            "verification_s": verification_s, "report_s": REPORT_S, "total_s": total,
             "grid_bytes": n_grid * per_design}

@@ -107,7 +107,8 @@ def _run(problem, levels, n_jobs, out, label, client=None, table_format="npz"):
     work = res.n_designs * len(problem.scenarios)
     row = {"run": label, "n_jobs": n_jobs, "backend": res.backend, "table": table_format,
            "designs": res.n_designs, "scenarios": len(problem.scenarios),
-           "chunks": res.chunks_evaluated, "chunk_size": res.chunk_size,
+           "chunks": res.chunks_evaluated, "chunks_written_by_workers": res.chunks_written_by_workers,
+           "chunk_size": res.chunk_size,
            "wall_s": wall, "evaluate_s": res.timings["evaluate_s"], "cpu_s": cpu_s,
            "rate": work / wall, "rate_evaluate": work / res.timings["evaluate_s"],
            "rate_per_cpu_s": work / cpu_s if cpu_s > 0 else float("nan"),
@@ -168,7 +169,9 @@ def _dask_lines(warm, best, large) -> list[str]:
         ratio = dask["rate"].max() / best[2]
         out.append(f"- LocalCluster, 2 single-threaded worker processes: {dask['rate'].max():.0f} designs x "
                    f"scenarios / s at best, {ratio:.2f} of loky's two-worker rate (target >= {TARGET_DASK}: "
-                   f"{'met' if ratio >= TARGET_DASK else 'NOT met'}).")
+                   f"{'met' if ratio >= TARGET_DASK else 'NOT met'}). The workers wrote "
+                   f"{int(dask['chunks_written_by_workers'].sum())} of {int(dask['chunks'].sum())} chunk files "
+                   "themselves (they see this process's disk, docs/cluster.md); loky's workers write theirs too.")
     if large is not None:
         per_core = large["rate"] / 2
         work = PROJECTED_DESIGNS * large["scenarios"]

@@ -13,6 +13,7 @@ import pytest
 
 from truckride.problem.design import DesignProblem, Scenario, Variable
 from truckride.errors import ParameterError
+from truckride.search import grid
 from truckride.search.candidate import best_row
 from truckride.search.grid import (ChunkMismatchError, GridResult, chunk_text, csv_text, grid_designs, grid_levels,
                                    read_table, run_grid)
@@ -200,6 +201,11 @@ def test_dask_cluster_loky_and_sequential_give_identical_tables(problem, full, t
                                   dashboard_address=None) as cluster, distributed.Client(cluster) as client:
         dask = run_grid(problem, tmp_path / "dask", client=client, chunk_size=2, progress=False)
         assert dask.backend == "dask" and dask.workers == 2
+    # The LocalCluster's workers share this disk, so they wrote every chunk file themselves
+    # (and the probe that told them so is gone); this process wrote the sequential run's.
+    assert dask.chunks_written_by_workers == dask.chunks_evaluated > 0
+    assert loky.chunks_written_by_workers == loky.chunks_evaluated and seq.chunks_written_by_workers == 0
+    assert not (tmp_path / "dask" / "chunks" / grid.DISK_PROBE).exists()
     assert loky.backend == "loky" and seq.backend == "sequential"
     for res in (loky, dask, full):            # full: other chunking (default size), same numbers
         pd.testing.assert_frame_equal(res.table, seq.table, check_exact=True)
@@ -221,6 +227,24 @@ def test_local_workers_write_chunk_files_that_resume_exactly(problem, tmp_path):
     assert again.chunks_evaluated == 0 and again.chunks_skipped == 5
     pd.testing.assert_frame_equal(again.table, loky.table, check_exact=True)
     pd.testing.assert_frame_equal(loky.table, seq.table, check_exact=True)
+
+
+def test_a_worker_without_the_folders_token_sends_the_bytes(problem, tmp_path):
+    """``chunk_bytes`` writes the chunk file only where the probe holds the run's token: a dask
+    worker on another disk (no probe there, or another run's) returns the bytes instead, and
+    they are those of the file a worker on this disk writes."""
+    X = problem.baseline()[None].repeat(2, axis=0)
+    path = tmp_path / "chunk-00000.npz"
+    (tmp_path / grid.DISK_PROBE).write_text("token-of-this-run")
+    for token in ("token-of-another-run", None):
+        if token is None:
+            (tmp_path / grid.DISK_PROBE).unlink()
+            token = "token-of-this-run"
+        start, data = grid.chunk_bytes(problem, 0, X, path=str(path), disk_token=token)
+        assert start == 0 and isinstance(data, bytes) and not path.exists()
+    (tmp_path / grid.DISK_PROBE).write_text("token-of-this-run")
+    assert grid.chunk_bytes(problem, 0, X, path=str(path), disk_token="token-of-this-run") == (0, None)
+    assert path.read_bytes() == data
 
 
 KILL_SCRIPT = """

@@ -27,6 +27,7 @@ import json
 import math
 import os
 import pickle
+import secrets
 import time
 import warnings
 import zipfile
@@ -219,7 +220,7 @@ def evaluate_chunk(problem, start: int, X: np.ndarray) -> pd.DataFrame:
 
 
 def chunk_bytes(problem, start: int, X: np.ndarray, varied=None, csv_rows: bool = False,
-                path: str | None = None) -> tuple[int, bytes | None]:
+                path: str | None = None, disk_token: str | None = None) -> tuple[int, bytes | None]:
     """:func:`evaluate_chunk` as the bytes of its chunk file (``.npz``), with its ``start``.
 
     Binary columns cost a memory copy to write and read; the bytes also travel to a remote
@@ -237,15 +238,31 @@ def chunk_bytes(problem, start: int, X: np.ndarray, varied=None, csv_rows: bool 
         Write the bytes to this chunk file (atomically) and return None in their place: a local
         worker shares the main process's disk, and the main process then reads the file from
         the page cache instead of receiving the bytes through a pipe and writing them itself.
+    disk_token : str, optional
+        With ``path``, write the file only if the chunk folder's probe file
+        (:data:`DISK_PROBE`) holds this token, that is if this worker sees the main process's
+        folder (a LocalCluster, or a cluster on a shared file system); else return the bytes.
     """
     df = evaluate_chunk(problem, start, X)
     if varied is not None:
         df.insert(1, "varied", list(varied))
     data = frame_bytes(df, csv_text(df, header=False) if csv_rows else None)
-    if path is None:
+    if path is None or (disk_token is not None and not _sees_folder(Path(path).parent, disk_token)):
         return start, data
     _write_bytes_atomic(data, Path(path))
     return start, None
+
+
+#: File in the chunk folder whose token a dask worker reads to learn whether it shares the
+#: main process's disk (truckride.search.grid.chunk_bytes).
+DISK_PROBE = "disk-probe.txt"
+
+
+def _sees_folder(folder: Path, token: str) -> bool:
+    try:
+        return (folder / DISK_PROBE).read_text() == token
+    except (OSError, UnicodeDecodeError):   # another machine's disk, or no such folder there
+        return False
 
 
 def saved_table_format(fmt: str, n_designs: int) -> str:
@@ -373,12 +390,12 @@ def _dask_client(client):
 
 
 def _execute(shared: SharedProblem, todo: list, n_jobs: int, client, on_done, csv_rows: bool = False,
-             paths: list[Path] | None = None) -> tuple[str, int]:
+             paths: list[Path] | None = None, disk_token: str | None = None) -> tuple[str, int]:
     """Evaluate chunks ``(index, start, X, varied)``, calling ``on_done(index, data)`` as each ends.
 
     Local worker processes write their chunk files themselves (``paths``, by index) and pass
-    None as ``data``; this process and dask's workers (which may not share its disk) pass the
-    bytes."""
+    None as ``data``; so do dask workers that find ``disk_token`` in the chunk folder (they see
+    this process's disk). This process, and dask workers on other disks, pass the bytes."""
     if client is not None:
         backend, config = "dask", {"client": client, "scatter": [shared]}
         workers = sum(client.ncores().values())
@@ -391,10 +408,13 @@ def _execute(shared: SharedProblem, todo: list, n_jobs: int, client, on_done, cs
     if not todo:
         return backend, workers
     index = {start: i for i, start, _, _ in todo}
-    local = backend == "loky" and paths is not None
+    # Workers that may write their own files: loky's (this machine), and dask's given a token.
+    local = paths is not None and (backend == "loky" or (backend == "dask" and disk_token is not None))
+    token = disk_token if backend == "dask" else None
     with joblib.parallel_config(backend=backend, n_jobs=n_jobs, **config):
         parallel = joblib.Parallel(return_as="generator_unordered", batch_size=1)
-        tasks = (joblib.delayed(chunk_bytes)(shared, start, X, varied, csv_rows, str(paths[i]) if local else None)
+        tasks = (joblib.delayed(chunk_bytes)(shared, start, X, varied, csv_rows, str(paths[i]) if local else None,
+                                             token)
                  for i, start, X, varied in todo)
         for start, data in parallel(tasks):
             on_done(index[start], data)
@@ -490,9 +510,13 @@ def run_grid(problem: DesignProblem, out_dir, method: str = "full", levels=None,
     bar = tqdm(total=n_chunks, initial=skipped, unit="chunk", desc=f"grid ({method}, {n} designs)",
                disable=not progress)
 
+    written_by_workers = 0
+
     def on_done(i, data):
-        if data is None:  # a local worker wrote the file
+        nonlocal written_by_workers
+        if data is None:  # a worker on this disk wrote the file
             data = paths[i].read_bytes()
+            written_by_workers += 1
         else:
             _write_bytes_atomic(data, paths[i])
         # Parsed from the same bytes as a resumed run reads from disk: identical tables either way.
@@ -505,12 +529,22 @@ def run_grid(problem: DesignProblem, out_dir, method: str = "full", levels=None,
         baseline = problem.evaluate_batch(problem.baseline()[None]).iloc[0]
     except ParameterError:  # a baseline outside the bounds has no row to compare with
         baseline = None
+    # A dask worker that reads this run's token in the chunk folder shares this disk and writes
+    # its chunk files itself: on a LocalCluster, or a cluster on a shared file system, the
+    # chunks' bytes then never cross the network to this process (docs/cluster.md).
+    disk_token = None
+    if client is not None:
+        disk_token = secrets.token_hex(16)
+        write_text_atomic(chunk_dir / DISK_PROBE, disk_token)
     t1 = time.perf_counter()
     try:
         backend, workers = _execute(SharedProblem(problem), todo, n_workers, client, on_done,
-                                    csv_rows=saved_table_format(table_format, n) == "csv", paths=paths)
+                                    csv_rows=saved_table_format(table_format, n) == "csv", paths=paths,
+                                    disk_token=disk_token)
     finally:
         bar.close()
+        if disk_token is not None:
+            (chunk_dir / DISK_PROBE).unlink(missing_ok=True)
     t2 = time.perf_counter()
 
     try:
@@ -529,6 +563,7 @@ def run_grid(problem: DesignProblem, out_dir, method: str = "full", levels=None,
     if saved_table_format(table_format, n) == "csv":
         # Only a CSV table is joined from the chunks' rows, and only if unchanged since.
         result._chunk_files = (_table_fingerprint(result.table), paths)
+    result.chunks_written_by_workers = written_by_workers
     t4 = time.perf_counter()
     result.timings.update(setup_s=t1 - t0, evaluate_s=t2 - t1, assemble_s=t4 - t2)
     result.wall_time_s = t4 - t0
@@ -579,6 +614,9 @@ class GridResult:
     best_row: pd.Series = field(init=False)
     non_dominated: pd.DataFrame = field(init=False)
     _chunk_files: tuple | None = field(default=None, init=False, repr=False)
+    #: Chunks of this run whose files a worker wrote itself (loky workers, and dask workers on
+    #: this process's disk); the rest this process wrote from the bytes it received.
+    chunks_written_by_workers: int = field(default=0, init=False)
 
     def __post_init__(self):
         self.table.index = pd.Index(self.table["design"].to_numpy(), name=None)

@@ -62,6 +62,16 @@ def _keys(value, depth: int):
     return {k: _keys(v, depth - 1) for k, v in value.items()}
 
 
+#: Columns named after what a run found: the acceptance's VDV limits are named after the events on
+#: which the chosen design was worse than the baseline (truckride.study.acceptance), as a front's
+#: sweep columns follow whether it has a trade-off. A short run may find other events or none.
+CONTENT_COLUMNS = ("margin.linearised.",)
+
+
+def _fixed(columns) -> list[str]:
+    return sorted(c for c in columns if not c.startswith(CONTENT_COLUMNS))
+
+
 def _study_json_structure(d: dict) -> dict:
     """Keys of study.json: top level, the problem, each design's metric columns, stage facts and
     the per-front entries (not the values)."""
@@ -69,7 +79,7 @@ def _study_json_structure(d: dict) -> dict:
     for which in ("baseline", "chosen"):
         entry = d.get(which) or {}
         out[which] = {"keys": sorted(entry), "x": sorted(entry.get("x") or {}),
-                      "metrics": sorted(entry.get("metrics") or {})}
+                      "metrics": _fixed(entry.get("metrics") or {})}
     out["stages"] = {k: sorted(v) for k, v in (d.get("stages") or {}).items()}
     out["fronts"] = {k: sorted(v) for k, v in (d.get("fronts") or {}).items()}
     return out
@@ -83,7 +93,7 @@ def structure(folder: Path) -> dict[str, object]:
         if p.is_dir() or SKIP.search(rel):
             continue
         if p.suffix == ".csv":
-            out[rel] = sorted(pd.read_csv(p, nrows=0).columns)
+            out[rel] = _fixed(pd.read_csv(p, nrows=0).columns)
         elif p.name == "study.json":
             out[rel] = _study_json_structure(json.loads(p.read_text()))
         elif p.suffix == ".json":
@@ -172,7 +182,7 @@ def test_committed_folder_matches_what_the_code_writes(name, tmp_path):
 
 
 #: Columns of a front's table that only its sweep points carry (truckride.search.pareto).
-SWEEP_COLUMNS = {"bound", "bound_met", "iterations", "status", "wall_time_s"}
+SWEEP_COLUMNS = {"bound", "bound_met", "iterations", "method", "status", "wall_time_s"}
 
 
 def _drop_sweeps_the_content_skips(committed: dict, current: dict) -> None:

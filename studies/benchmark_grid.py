@@ -19,6 +19,9 @@ and the cores other processes kept busy, and the summary uses each configuration
 run. Work per CPU second (main process and workers) shows the parallel overhead whatever the
 load.
 
+The ceiling for two cores is measured beside it: the same chunks evaluated by one process,
+then by two workers started at the same instant, with no files, assembly or saving.
+
 A larger grid (the six variables at one more level) runs with one and two workers too: its
 fixed costs weigh less, as in a study's grid.
 
@@ -118,6 +121,41 @@ def _run(problem, levels, n_jobs, out, label, client=None, table_format="npz"):
           f"(evaluation phase {row['rate_evaluate']:.0f}/s, {row['rate_per_cpu_s']:.0f} per CPU second); "
           f"other processes kept {others:.2f} cores busy; load {load0[0]:.2f} -> {load1[0]:.2f}", flush=True)
     return row, res.table
+
+
+def _evaluate_blocks(shared, blocks, start_at: float) -> float:
+    """Seconds to evaluate ``blocks`` of designs, from ``start_at`` (epoch seconds) on, so that
+    two workers start together; a warm-up block first."""
+    problem = shared.get()
+    problem.evaluate_batch(blocks[0][:10])
+    while time.time() < start_at:
+        pass
+    t0 = time.perf_counter()
+    for X in blocks:
+        problem.evaluate_batch(X)
+    return time.perf_counter() - t0
+
+
+def _compute_ceiling(problem, levels: int, chunk_size: int, repeats: int) -> pd.DataFrame:
+    """What two cores give for the evaluation alone: the grid's chunks evaluated by this process,
+    then split between two loky workers started at the same instant, without files, assembly or
+    saving. The ratio bounds what any grid machinery can reach here."""
+    import joblib
+    from truckride.runlock import loky_config
+    from truckride.search.grid import SharedProblem, grid_designs
+    X = grid_designs(problem, levels=levels)[problem.names].to_numpy(dtype=float)
+    blocks = [X[lo:lo + chunk_size] for lo in range(0, len(X), chunk_size)]
+    shared = SharedProblem(problem)
+    rows = []
+    with joblib.parallel_config(backend="loky", n_jobs=2, inner_max_num_threads=1, **loky_config()):
+        parallel = joblib.Parallel(batch_size=1)
+        for rep in range(repeats):
+            one = _evaluate_blocks(shared, blocks, 0.0)
+            # 0.3 s ahead: both tasks reach their workers before the start.
+            two = parallel(joblib.delayed(_evaluate_blocks)(shared, blocks[i::2], time.time() + 0.3) for i in range(2))
+            rows.append({"repeat": rep + 1, "one_process_s": one, "two_processes_s": max(two)})
+            print(f"  ceiling {rep + 1}: one process {one:.3f} s, two at once {max(two):.3f} s", flush=True)
+    return pd.DataFrame(rows)
 
 
 class _cluster:
@@ -228,7 +266,8 @@ def default_out(quick: bool) -> Path:
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="3 levels (729 designs), one repeat")
-    parser.add_argument("--repeats", type=int, default=3, help="runs per configuration")
+    parser.add_argument("--repeats", type=int, default=5,
+                        help="runs per configuration (default 5: the fastest counts, and the cores are shared)")
     parser.add_argument("--dask", action="store_true",
                         help="also a 2-worker dask LocalCluster, and a 10^6-design grid on it")
     parser.add_argument("--large-levels", type=int, default=None,
@@ -260,7 +299,8 @@ def main(argv=None) -> int:
                 row, table = _run(problem, levels, n_jobs, tmp / f"{key}-{rep}", f"repeat {rep + 1}", cl, fmt)
                 rows.append(row)
                 tables.setdefault(key, table)
-        # Fixed costs (set-up, assembly, saving: ~0.3 s) weigh on the 2.6 s grid above; the same
+        ceiling = _compute_ceiling(problem, levels, int(rows[0]["chunk_size"]), repeats)
+        # Fixed costs (set-up, assembly, saving: ~0.1 s) weigh on the 1 s grid above; the same
         # six variables at one more level (46,656 designs) show the scaling of a study-size grid.
         for rep in range(repeats):
             for n_jobs in (1, 2):
@@ -284,6 +324,14 @@ def main(argv=None) -> int:
     per_core = {n: best[n] / n for n in (1, 2)}
     cold = df[df["run"] == "cold-start"].iloc[0]
     startup = cold["wall_s"] - loky[loky["n_jobs"] == 2]["wall_s"].min()
+    ceil_ratio = ceiling["one_process_s"].min() / ceiling["two_processes_s"].min()
+    fastest2 = loky[loky["n_jobs"] == 2].sort_values("wall_s").iloc[0]
+    fixed = fastest2["wall_s"] - fastest2["evaluate_s"]
+    # Fixed costs F allowed by the target when evaluation scales at the ceiling c and takes E1 on
+    # one worker: (F + E1) / (F + E1 / c) >= target  <=>  F <= E1 (1 - target / c) / (target - 1).
+    e1 = loky[loky["n_jobs"] == 1]["evaluate_s"].min()
+    allowed = e1 * (1 - TARGET_SPEEDUP / ceil_ratio) / (TARGET_SPEEDUP - 1)
+    room = (f"at most {allowed:.3f} s" if allowed > 0 else "no room at all: the ceiling is below the target")
 
     args.out.mkdir(parents=True, exist_ok=True)
     pd.concat([df, larger]).to_csv(args.out / "grid.csv", index=False, float_format="%.6g")
@@ -312,6 +360,15 @@ def main(argv=None) -> int:
         "",
         f"- Speed-up one -> two workers: **{speedup:.2f}x** (evaluation phase: "
         f"{best_eval[2] / best_eval[1]:.2f}x); target >= {TARGET_SPEEDUP}x: {ok(speedup >= TARGET_SPEEDUP)}.",
+        f"- What two cores give for this work (the evaluation alone, `DesignProblem.evaluate_batch` on the "
+        f"same chunks in this process, then split between two workers started at the same instant; no "
+        f"files, assembly or saving): fastest {ceiling['one_process_s'].min():.3f} s against "
+        f"{ceiling['two_processes_s'].min():.3f} s, **{ceil_ratio:.2f}x** (single repeats "
+        f"{(ceiling['one_process_s'] / ceiling['two_processes_s']).min():.2f}-"
+        f"{(ceiling['one_process_s'] / ceiling['two_processes_s']).max():.2f}x: this machine's cores are "
+        f"shared). The grid's speed-up is {speedup / ceil_ratio:.2f} of it; at this ceiling the "
+        f"{TARGET_SPEEDUP}x target leaves the run's fixed costs (set-up, assembly, saving: "
+        f"{fixed:.3f} s in the fastest two-worker run) {room}.",
         f"- Per-core rate: {per_core[1]:.0f} (one worker), {per_core[2]:.0f} (two); target >= "
         f"{TARGET_PER_CORE:.0f}: {ok(min(per_core.values()) >= TARGET_PER_CORE)} in wall time; per CPU second "
         f"{best_cpu[1]:.0f} (one worker), {best_cpu[2]:.0f} (two): {ok(best_cpu.min() >= TARGET_PER_CORE)}.",

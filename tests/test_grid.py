@@ -392,3 +392,16 @@ def test_table_format_npz_holds_the_same_table(problem, full, tmp_path):
     pd.testing.assert_frame_equal(res.table, full.table, check_exact=True)
     with pytest.raises(ParameterError, match="table_format"):
         run_grid(problem, tmp_path / "bad", progress=False, table_format="xlsx")
+
+
+def test_a_failed_table_write_in_the_thread_is_raised(problem, tmp_path, monkeypatch):
+    """The binary table is written in a thread beside the text files: its error reaches the
+    caller, never a folder that looks complete without its table."""
+    import truckride.search.grid as grid_mod
+
+    def full_disk(table, path):
+        raise OSError(f"No space left on device: {path}")
+    monkeypatch.setattr(grid_mod, "write_frame_npz", full_disk)
+    with pytest.raises(OSError, match="No space left"):
+        run_grid(problem, tmp_path, progress=False, table_format="npz")
+    assert not (tmp_path / "table.npz").exists()

@@ -91,3 +91,20 @@ def test_flipped_byte_fails_the_crc_check(table):
     data[data.index(b"floats.npy") + 200] ^= 0x40
     with pytest.raises(ParameterError, match="floats.npy.*CRC"):
         chunk_arrays(bytes(data))
+
+
+@pytest.mark.parametrize("rows", [37, 0])
+def test_writer_gives_what_np_savez_gives(table, tmp_path, rows):
+    """The in-place ``.npz`` writer against ``np.savez`` (the reference writer), read back by
+    ``np.load``: the same members, dtypes, shapes and values, an empty table included."""
+    from truckride.search.tablefile import _frame_arrays, write_frame_npz
+    part = table.iloc[:rows]
+    write_frame_npz(part, tmp_path / "t.npz")
+    buf = io.BytesIO()
+    np.savez(buf, **_frame_arrays(part))
+    buf.seek(0)
+    with np.load(tmp_path / "t.npz", allow_pickle=False) as ours, np.load(buf, allow_pickle=False) as ref:
+        assert ours.files == ref.files
+        for k in ref.files:
+            assert ours[k].dtype == ref[k].dtype and ours[k].shape == ref[k].shape
+            np.testing.assert_array_equal(ours[k], ref[k])

@@ -78,15 +78,20 @@ def write_json(path: str | Path, data: Any) -> Path:
     return write_text_atomic(path, json.dumps(data, indent=2, default=_plain) + "\n")
 
 
-def provenance(config: Any = None, wall_time_s: float | None = None, **extra) -> dict[str, Any]:
-    """The provenance record: time, command line, platform, versions, git revision, config."""
+def provenance(config: Any = None, wall_time_s: float | None = None, git: dict | None = None,
+               **extra) -> dict[str, Any]:
+    """The provenance record: time, command line, platform, versions, git revision, config.
+
+    ``git``: a :func:`git_revision` taken beforehand (a long run takes it as it starts, when
+    it imports its code), else it is taken now.
+    """
     return {
         "created_utc": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
         "command": sys.argv,
         "python": sys.version.split()[0],
         "platform": platform.platform(),
         "packages": package_versions(),
-        "git": git_revision(),
+        "git": git if git is not None else git_revision(),
         "wall_time_s": wall_time_s,
         "config": config,
         **extra,
@@ -94,6 +99,6 @@ def provenance(config: Any = None, wall_time_s: float | None = None, **extra) ->
 
 
 def write_provenance(out_dir: str | Path, config: Any = None, wall_time_s: float | None = None,
-                     **extra) -> Path:
+                     git: dict | None = None, **extra) -> Path:
     """Write ``provenance.json`` into ``out_dir`` (created if needed); returns its path."""
-    return write_json(Path(out_dir) / "provenance.json", provenance(config, wall_time_s, **extra))
+    return write_json(Path(out_dir) / "provenance.json", provenance(config, wall_time_s, git, **extra))

@@ -31,6 +31,7 @@ import secrets
 import time
 import warnings
 import zipfile
+from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -42,11 +43,11 @@ from tqdm.auto import tqdm
 from truckride.search.candidate import Candidate, best_row
 from truckride.problem.design import DesignProblem
 from truckride.errors import ParameterError, TruckrideError, unknown_name_error
-from truckride.search.nondominated import non_dominated
+from truckride.search.nondominated import as_min_matrix, non_dominated_mask
 # read_table is part of this module's interface: a grid's table is read back with it.
 from truckride.search.tablefile import (TableAssembler, chunk_arrays, chunk_text, csv_text, frame_bytes,  # noqa: F401
                                         read_table, write_frame_npz, write_table_csv)
-from truckride.provenance import write_json, write_provenance
+from truckride.provenance import git_revision, write_json, write_provenance
 from truckride.runlock import loky_config, write_text_atomic
 
 METHODS = ("full", "oat")
@@ -470,6 +471,16 @@ def run_grid(problem: DesignProblem, out_dir, method: str = "full", levels=None,
     Long because set-up, resume, execution and assembly share the chunk list and its timings.
     """
     t0 = time.perf_counter()
+    # One thread beside this one: it takes the git revision while the grid runs, and writes a
+    # binary table while this thread builds the result and formats the text files (GridResult._save).
+    with ThreadPoolExecutor(max_workers=1, thread_name_prefix="truckride-grid") as writer:
+        return _run_grid(problem, out_dir, method, levels, base, n_jobs, client, chunk_size, progress,
+                         restart, tag, table_format, t0, writer, writer.submit(git_revision))
+
+
+def _run_grid(problem, out_dir, method, levels, base, n_jobs, client, chunk_size, progress, restart, tag,
+              table_format, t0, writer, revision) -> GridResult:
+    """:func:`run_grid`'s body; ``writer`` is its file thread, ``revision`` a future git revision."""
     if table_format not in TABLE_FORMATS:
         raise ParameterError("table_format", table_format, f"must be one of {', '.join(TABLE_FORMATS)}")
     if not isinstance(problem, DesignProblem):
@@ -556,6 +567,9 @@ def run_grid(problem: DesignProblem, out_dir, method: str = "full", levels=None,
     if not np.array_equal(table["design"].to_numpy(), np.arange(n)):
         raise ChunkMismatchError(f"the chunks in {chunk_dir} do not number designs 0..{n - 1}; "
                                  "pass restart=True to recompute them")
+    # The table is final here: the thread writes it while the result is built.
+    table_written = None if saved_table_format(table_format, n) == "csv" \
+        else writer.submit(write_frame_npz, table, out_dir / "table.npz")
     result = GridResult(problem=problem, table=table, baseline=baseline, method=method,
                         levels=level_counts(problem, levels), backend=backend, n_jobs=n_jobs,
                         workers=workers, chunk_size=chunk_size, chunks_evaluated=len(todo),
@@ -567,7 +581,7 @@ def run_grid(problem: DesignProblem, out_dir, method: str = "full", levels=None,
     t4 = time.perf_counter()
     result.timings.update(setup_s=t1 - t0, evaluate_s=t2 - t1, assemble_s=t4 - t2)
     result.wall_time_s = t4 - t0
-    result.save(out_dir)
+    result._save(out_dir, writer, table_written, revision)
     result.timings["save_s"] = time.perf_counter() - t4
     return result
 
@@ -622,8 +636,12 @@ class GridResult:
         self.table.index = pd.Index(self.table["design"].to_numpy(), name=None)
         self.best_row = best_row(self.table)
         self.best = Candidate.from_row(self.best_row, self.problem.names, "grid")
-        feasible = self.table[self.table["feasible"].astype(bool)]
-        self.non_dominated = non_dominated(feasible, NON_DOMINATED_COLUMNS)
+        # Infeasible rows get NaN objectives, which are never kept: the mask is taken over
+        # five columns, and the table is indexed once, for the non-dominated rows alone
+        # (selecting the feasible rows first copied the whole table).
+        F = as_min_matrix(self.table, NON_DOMINATED_COLUMNS)
+        F[~self.table["feasible"].to_numpy(dtype=bool)] = np.nan
+        self.non_dominated = self.table[non_dominated_mask(F)]
 
     @property
     def n_designs(self) -> int:
@@ -714,13 +732,24 @@ class GridResult:
         """Write ``table.csv`` (or ``table.npz``: ``table_format``), ``best.toml``,
         ``best.json``, ``non_dominated.csv``, ``summary.md`` and ``provenance.json`` into
         ``out_dir``; returns the folder. :func:`read_table` reads either table."""
-        out = Path(out_dir)
+        with ThreadPoolExecutor(max_workers=1) as writer:
+            return self._save(Path(out_dir), writer)
+
+    def _save(self, out: Path, writer: ThreadPoolExecutor, table_written: Future | None = None,
+              revision: Future | None = None) -> Path:
+        """:meth:`save` in two lanes: ``writer``'s thread writes a binary table (unless
+        ``table_written`` is its write, already under way) and the provenance (``revision``:
+        a future git revision, else taken now), while this thread formats the text files. The
+        binary write's CRC-32 and file I/O release the GIL, the text formatting holds it:
+        measured, the save then takes about the longer lane's time."""
         out.mkdir(parents=True, exist_ok=True)
+        config = self.problem.to_config()
         if saved_table_format(self.table_format, self.n_designs) == "csv":
             if not self._table_from_chunks(out / "table.csv"):
                 write_table_csv(self.table, out / "table.csv")
-        else:
-            write_frame_npz(self.table, out / "table.npz")
+        elif table_written is None:
+            table_written = writer.submit(write_frame_npz, self.table, out / "table.npz")
+        provenance_written = writer.submit(self._save_provenance, out, config, revision)
         write_table_csv(self.non_dominated, out / "non_dominated.csv")
         write_text_atomic(out / "best.toml", self.best_toml())
         write_json(out / "best.json", {
@@ -728,12 +757,17 @@ class GridResult:
             "design": self.best.x, "metrics": _plain_row(self.best_row),
             "baseline": None if self.baseline is None else _plain_row(self.baseline)})
         write_text_atomic(out / "summary.md", self.summary_markdown())
-        write_provenance(out, self.problem.to_config(), self.wall_time_s, backend=self.backend,
-                         n_jobs=self.n_jobs, workers=self.workers,
+        for job in (table_written, provenance_written):
+            if job is not None:
+                job.result()  # re-raises the thread's error, if any
+        return out
+
+    def _save_provenance(self, out: Path, config: dict, revision: Future | None) -> None:
+        write_provenance(out, config, self.wall_time_s, git=None if revision is None else revision.result(),
+                         backend=self.backend, n_jobs=self.n_jobs, workers=self.workers,
                          grid={"method": self.method, "levels": self.levels, "n_designs": self.n_designs,
                                "chunk_size": self.chunk_size, "chunks_evaluated": self.chunks_evaluated,
                                "chunks_skipped": self.chunks_skipped, "timings_s": self.timings})
-        return out
 
     def _table_from_chunks(self, path: Path) -> bool:
         """Write ``table.csv`` by joining the rows the workers formatted into the chunk files,

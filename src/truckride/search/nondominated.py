@@ -31,7 +31,14 @@ def as_min_matrix(df: pd.DataFrame, objectives) -> np.ndarray:
     return np.column_stack(cols)
 
 
-def non_dominated_mask(F: np.ndarray, keep: str = "all", block: int = 512) -> np.ndarray:
+#: Rows compared at once. A block is checked against the front so far and against itself, so
+#: the work is about n (front + block) m: measured on the benchmark grid's 1,385 feasible
+#: designs in 5 objectives, 128 took 11 ms against 26 ms for 512 (16: 15 ms); on 20,000
+#: random points in 3, 100 ms against 114 ms.
+BLOCK = 128
+
+
+def non_dominated_mask(F: np.ndarray, keep: str = "all", block: int = BLOCK) -> np.ndarray:
     """Boolean mask of the non-dominated rows of ``F`` (all columns minimised).
 
     Row j dominates row i when F[j] <= F[i] everywhere and F[j] < F[i] somewhere. Rows with a

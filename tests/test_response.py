@@ -68,6 +68,26 @@ def test_naive_loop_equals_batched_solve(model):
                                rtol=1e-10, atol=1e-12)
 
 
+def test_evaluator_equals_python_control_state_space(model):
+    """The evaluator's transfer functions against python-control's frequency response of the
+    same vehicle in first-order state-space form (``studies/benchmark_evaluator.py``'s
+    ``control_transfer_factory``: x' = v + M^-1 A u, v' = M^-1 (-K x - C v + (B - C M^-1 A) u)),
+    an independent path through M^-1 and a 34-state system. Measured agreement 7e-15 of the
+    largest entry; tolerance 1e-11, room for the two paths' rounding through M^-1 (cond(M)
+    about 4e3) on other BLAS builds."""
+    pytest.importorskip("control")
+    from conftest import load_study
+    bench = load_study("benchmark_evaluator")
+    specs = output_specs(model)
+    transfer, _ = bench.control_transfer_factory(model, specs)
+    ev = RideEvaluator(model, design_elements=DESIGN_ELEMENTS)
+    for speed in (SPEED, 90 / 3.6):
+        ours = ev.transfer([speed])[0, 0]
+        ref = transfer(ev.frequencies.f, speed)
+        assert ours.shape == ref.shape
+        assert np.abs(ours - ref).max() <= 1e-11 * np.abs(ref).max()
+
+
 def test_woodbury_update_equals_rebuilt_model(model):
     """The fast design path equals a direct solve of the vehicle with the new k and c."""
     ev = RideEvaluator(model, design_elements=DESIGN_ELEMENTS)

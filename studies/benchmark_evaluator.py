@@ -255,7 +255,8 @@ def main(argv: list[str] | None = None) -> int:
         lines += [
             f"* One design: {single * 1e3:.4f} ms CPU, {summary['evaluator']['wall_s'] * 1e3:.4f} ms wall (goal <= {GOAL_SINGLE_S * 1e3:g} ms: {ok(single <= GOAL_SINGLE_S)}, {single / GOAL_SINGLE_S:.2f}x the goal), "
             f"{summary['evaluator']['speedup']:.0f}x the naive loop, "
-            f"{summary['evaluator-numpy']['median_s'] / single:.1f}x the NumPy reference path.",
+            + (f"{ratio('evaluator', 'control'):.0f}x python-control's frequency response, " if "control" in summary else "")
+            + f"{summary['evaluator-numpy']['median_s'] / single:.1f}x the NumPy reference path.",
             f"* Batch of {n_batch}: {batch * 1e6:.1f} us CPU per design-scenario, "
             f"{summary['batch']['wall_s'] * 1e6:.1f} us wall (goal <= {GOAL_BATCH_S * 1e6:g} us: "
             f"{ok(batch <= GOAL_BATCH_S)}, {batch / GOAL_BATCH_S:.2f}x the goal), {summary['batch-numpy']['median_s'] / batch:.1f}x the NumPy reference "

@@ -125,7 +125,7 @@ def test_out_dir_errors_are_one_line(capsys, tmp_path):
 def test_study_check_and_the_confirmation_threshold(capsys, tmp_path):
     import tomllib
 
-    from truckride.study.runner import FAR_END_STARTS
+    from truckride.study.runner import FAR_END_STARTS, TYPICAL_FAR_END_ITERATIONS
     code, out, _ = run(capsys, "study", "check", STUDIES / "default_study.toml")
     assert code == 0
     raw = tomllib.loads((STUDIES / "default_study.toml").read_text())
@@ -133,8 +133,10 @@ def test_study_check_and_the_confirmation_threshold(capsys, tmp_path):
     assert f"scenarios: {len(raw['scenarios'])}" in out
     assert f"grid: {grid['levels'] ** len(grid['variables'])} (full" in out       # 3^6 = 729
     assert f"NLP: {nlp['n_starts']} IPOPT start(s)" in out
-    solves = len(par["fronts"]) * (FAR_END_STARTS + par["sweep_points"] * par["n_starts"])
-    assert f"Pareto: {len(par['fronts'])} front(s), {solves} IPOPT solves" in out
+    solves = len(par["fronts"]) * par["sweep_points"] * par["n_starts"]
+    far_end = len(par["fronts"]) * min(TYPICAL_FAR_END_ITERATIONS, FAR_END_STARTS * min(par.get("max_iter", 200), 100))
+    assert (f"Pareto: {len(par['fronts'])} front(s), {solves} IPOPT solves for the sweeps, "
+            f"about {far_end} SLSQP iterations for the far ends") in out
     assert "estimated run time:" in out and "ms per design evaluation" in out
     assert "will ask for --yes" not in out
     # A file that sets only its name runs the default grid: 12 variables at 3 levels, whose
@@ -184,10 +186,11 @@ def test_estimate_adds_each_chunk_and_solve_fixed_cost():
 
     from truckride.search.grid import default_chunk_size
     from truckride.study.runner import TYPICAL_IPOPT_ITERATIONS, estimate
-    from truckride.study.runner import REPORT_S
+    from truckride.study.runner import FAR_END_LINE_SEARCH, REPORT_S
     rates = {"s_per_design": 3e-4, "s_per_batch": 0.02, "npz_bytes_per_design": 2000.0,
              "csv_bytes_per_design": 5000.0, "s_per_iteration": 0.01, "s_per_solve": 0.1, "s_per_sim_s": 0.05}
-    p = {"scenarios": 4, "grid_designs": 531441, "nlp_starts": 4, "pareto_solves": 52,
+    p = {"scenarios": 4, "grid_designs": 531441, "nlp_starts": 4, "pareto_solves": 52, "far_end_iterations": 240,
+         "variables": 12,
          "sim_s": {"verification": 400.0, "acceptance_once": 200.0, "acceptance_round": 500.0}, "acceptance_rounds": 2,
          "grid": {"n_jobs": 1}, "nlp": {"n_jobs": 1, "max_iter": 200}, "pareto": {"n_jobs": 1, "max_iter": 10}}
     est = estimate(p, rates)
@@ -199,7 +202,10 @@ def test_estimate_adds_each_chunk_and_solve_fixed_cost():
     chunks = math.ceil(531441 / default_chunk_size(531441, 4))
     assert est["grid_s"] == pytest.approx(chunks * 0.02 + 531441 * 3e-4, rel=1e-12)
     assert est["nlp_s"] == pytest.approx(4 * (0.1 + TYPICAL_IPOPT_ITERATIONS * 0.01), rel=1e-12)
-    assert est["pareto_s"] == pytest.approx(52 * (0.1 + 10 * 0.01), rel=1e-12)
+    # Sweeps as IPOPT solves; far ends as SLSQP iterations of a 13-design Jacobian batch and
+    # one line-search design each.
+    far = 240 * ((0.02 + 13 * 3e-4) + FAR_END_LINE_SEARCH * (0.02 + 3e-4))
+    assert est["pareto_s"] == pytest.approx(52 * (0.1 + 10 * 0.01) + far, rel=1e-12)
     assert est["grid_bytes"] == pytest.approx(531441 * 2 * 2000.0)       # over CSV_MAX_DESIGNS: npz twice
     small = estimate({**p, "grid_designs": 729}, rates)
     assert small["grid_bytes"] == pytest.approx(729 * (2000.0 + 2 * 5000.0))   # chunks carry CSV rows

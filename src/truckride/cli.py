@@ -364,7 +364,8 @@ def cmd_study_check(args) -> int:
     print(f"  grid: {p['grid_designs']}" + (f" ({g['method']}, n_jobs {g['n_jobs']})" if g["enabled"] else
                                             " (disabled)"))
     print(f"  NLP: {p['nlp_starts']} IPOPT start(s), max_iter {p['nlp']['max_iter']}")
-    print(f"  Pareto: {p['pareto_fronts']} front(s), {p['pareto_solves']} IPOPT solves")
+    print(f"  Pareto: {p['pareto_fronts']} front(s), {p['pareto_solves']} IPOPT solves for the sweeps, "
+          f"about {p['far_end_iterations']} SLSQP iterations for the far ends")
     if p["sim_s"]["verification"]:
         print(f"  time domain: {p['sim_s']['verification'] / 2:.0f} s of motion per design to verify, "
               f"{p['sim_s']['acceptance_round']:.0f} design-seconds per acceptance round")

@@ -710,6 +710,13 @@ TYPICAL_ACCEPTANCE_ROUNDS = 2
 REPORT_S = 15.0
 #: Starts of the far-end solve of each front (the chosen design, the baseline, the grid's best).
 FAR_END_STARTS = 3
+#: SLSQP iterations of a front's far end, over its starts, an estimate counts: the committed
+#: studies' eight far ends took 9-183, median 115 (results/*/pareto/*.csv, the slsqp rows).
+TYPICAL_FAR_END_ITERATIONS = 120
+#: The far end's SLSQP (truckride.search.slsqp) evaluates per iteration one batch of n + 1
+#: designs (its forward-difference Jacobian) and, in its line search, about this many single
+#: designs.
+FAR_END_LINE_SEARCH = 1
 #: ``truckride study run`` asks for ``--yes`` above this estimated run time, s: a quarter of an
 #: hour is longer than any committed study takes (2-6 min, study.json wall_time_s), so a run
 #: that long is one the user should have planned (``truckride study check`` says how long).
@@ -741,7 +748,8 @@ def plan(cfg: dict, problem: DesignProblem, quick: bool = False) -> dict:
     -------
     dict
         ``scenarios``, ``grid_designs`` (0 when disabled), ``nlp_starts``, ``pareto_solves``
-        (far-end starts and sweep points, all fronts), ``sim_s`` (simulated design-seconds:
+        (IPOPT solves of the sweep points, all fronts), ``far_end_iterations`` (SLSQP
+        iterations of the fronts' far ends), ``variables``, ``sim_s`` (simulated design-seconds:
         ``verification``, ``acceptance_once`` for the baseline, ``acceptance_round`` per
         round), ``acceptance_rounds`` (``TYPICAL_ACCEPTANCE_ROUNDS`` at most), ``uq_stages``
         (robust, exposure and sensitivity stages the estimate leaves out) and the stage options.
@@ -755,9 +763,13 @@ def plan(cfg: dict, problem: DesignProblem, quick: bool = False) -> dict:
         grid_n = int(np.prod(list(counts.values()))) if g["method"] == "full" else len(grid_designs(gp, "oat", g["levels"]))
     nlp_on = bool(n["enabled"] and problem.element_rates_only)
     fronts = list(p["fronts"] or []) if p["enabled"] else []
-    per_front = FAR_END_STARTS + int(p["sweep_points"]) * int(p["n_starts"])
+    per_front = int(p["sweep_points"]) * int(p["n_starts"])
+    # The far end: SLSQP from FAR_END_STARTS starts, at most min(max_iter, 100) iterations each
+    # (truckride.search.pareto.minimise_quantity, as _stage_fronts calls it).
+    far_end = min(TYPICAL_FAR_END_ITERATIONS, FAR_END_STARTS * min(int(p["max_iter"]), 100))
     return {"scenarios": len(problem.scenarios), "grid_designs": grid_n, "nlp_starts": int(n["n_starts"]) if nlp_on else 0,
             "pareto_fronts": len(fronts) if nlp_on else 0, "pareto_solves": per_front * len(fronts) if nlp_on else 0,
+            "far_end_iterations": far_end * len(fronts) if nlp_on else 0, "variables": len(problem.names),
             **_time_domain_plan(cfg, problem, quick, nlp_on),
             "uq_stages": _uq_stages(cfg),
             "grid": g, "nlp": n, "pareto": p}
@@ -808,8 +820,14 @@ def measure_rates(problem: DesignProblem, nlp: bool = True) -> dict:
     x0 = problem.baseline()
     problem.evaluate_batch(x0[None, :])
     times = {}
+    # Designs spread over the bounds, as a grid's are: with damper laws and friction each design
+    # solves a fixed point from the baseline's (truckride.physics.equivalent), more iterations
+    # the farther it lies; designs near the baseline cost about 0.6 of a grid's (measured on
+    # the default study: 4.2 against 6.8 ms).
+    rng = np.random.default_rng(0)
+    lo, hi = np.log(problem.lower), np.log(problem.upper)
     for n in RATE_BATCHES:
-        X = np.clip(x0 * np.linspace(0.9, 1.1, n)[:, None], problem.lower, problem.upper)
+        X = np.exp(lo + rng.random((n, len(x0))) * (hi - lo))
         t0 = time.perf_counter()
         table = problem.evaluate_batch(X)
         times[n] = time.perf_counter() - t0
@@ -864,7 +882,9 @@ def estimate(p: dict, rates: dict) -> dict:
     size), shared by its workers. It writes every design twice: once in a chunk (``.npz``, with
     the CSV rows too when the table is saved as CSV) and once in the table. The verification
     and the acceptance cost their simulated design-seconds at the measured rate, each
-    acceptance round an NLP solve as well; the report :data:`REPORT_S`. The robust, exposure
+    acceptance round an NLP solve as well; the report :data:`REPORT_S`. A front's far end costs
+    :data:`TYPICAL_FAR_END_ITERATIONS` SLSQP iterations of one (n + 1)-design batch and
+    :data:`FAR_END_LINE_SEARCH` single designs each. The robust, exposure
     and sensitivity stages are not estimated (``plan()["uq_stages"]`` names them).
     """
     from truckride.search.grid import default_chunk_size, saved_table_format
@@ -875,8 +895,11 @@ def estimate(p: dict, rates: dict) -> dict:
     it, solve = rates["s_per_iteration"] or 0.0, rates["s_per_solve"]
     nlp_s = p["nlp_starts"] * (solve + min(n["max_iter"], TYPICAL_IPOPT_ITERATIONS) * it) / _workers(
         min(n["n_jobs"], max(p["nlp_starts"], 1)))
+    # Far ends run in this process, one SLSQP iteration a Jacobian batch and a line search.
+    far_iteration = (rates["s_per_batch"] + (p["variables"] + 1) * rates["s_per_design"]
+                     + FAR_END_LINE_SEARCH * (rates["s_per_batch"] + rates["s_per_design"]))
     par_s = p["pareto_solves"] * (solve + min(par["max_iter"], TYPICAL_IPOPT_ITERATIONS) * it) / _workers(
-        par["n_jobs"])
+        par["n_jobs"]) + p["far_end_iterations"] * far_iteration
     npz, csv = rates["npz_bytes_per_design"], rates["csv_bytes_per_design"]
     as_csv = n_grid > 0 and saved_table_format("auto", n_grid) == "csv"
     per_design = npz + 2 * csv if as_csv else 2 * npz

@@ -393,3 +393,22 @@ def test_margin_table_order_of_ties_does_not_depend_on_the_hash_seed():
               for seed in range(6)}
     assert orders == {"axle_load.steer,travel.seat.rebound,travel.seat.bump,ride_height.coupling.low,"
                       "tyre_contact.steer"}
+
+
+def test_linearised_limits_read_as_one_short_row_each():
+    """The acceptance's linearised limits in the constraint table: a row per limit with its
+    name and bound, never the raw records (their design point and slopes ran to thousands of
+    characters in one cell and pushed the table's values out of a browser's view)."""
+    from truckride.report.document import Table
+    from truckride.report.sections import section_problem
+    limit = {"name": "vdv.seat.laden.speed-hump.30kmh", "value": 21.14, "limit": 10.0703, "unit": "m/s^1.75",
+             "at": {f"x{i}": 1000.0 + i for i in range(12)}, "slope": {f"x{i}": 0.001 for i in range(12)},
+             "meaning": "seat VDV over the speed hump at most the baseline's"}
+    data = {"study": {"problem": {"constraints": {"sigma_factor": 3, "linearised_limits": [limit, limit]}}}}
+    table = [b for b in section_problem(data).blocks if isinstance(b, Table)][0]
+    rows = {r[0]: r[1] for r in table.rows}
+    assert rows["linearised_limits[0]"] == rows["linearised_limits[1]"] == \
+        "vdv.seat.laden.speed-hump.30kmh ≤ 10.07 m/s^1.75"
+    assert all(len(str(v)) < 100 for v in rows.values())
+    none = {"study": {"problem": {"constraints": {"linearised_limits": []}}}}
+    assert [b for b in section_problem(none).blocks if isinstance(b, Table)][0].rows == [["linearised_limits", "none"]]

@@ -105,8 +105,12 @@ def section_problem(data) -> Section:
         for k, v in con.items():
             if isinstance(v, dict):
                 rows += [[f"{k}.{kk}", vv] for kk, vv in v.items()]
+            elif k == "linearised_limits":
+                # One row per limit, its bound in words; the fitted slopes are in constraints.csv.
+                rows += [[f"{k}[{i}]", f"{lim.get('name', '')} ≤ {fmt(lim.get('limit'), 4)} {lim.get('unit', '')}".strip()]
+                         for i, lim in enumerate(v)] or [[k, "none"]]
             else:
-                rows.append([k, v if not isinstance(v, str) else v])
+                rows.append([k, v])
         s.table(["constraint setting", "value"], rows,
                 "Limits in SI units (m); margins are (limit − value) / limit, ≥ 0 satisfied; dynamic "
                 "quantities as static + k·σ with k = sigma_factor.", by="row")

@@ -19,8 +19,8 @@ and the cores other processes kept busy, and the summary uses each configuration
 run. Work per CPU second (main process and workers) shows the parallel overhead whatever the
 load.
 
-The ceiling for two cores is measured beside it: the same chunks evaluated by one process,
-then by two workers started at the same instant, with no files, assembly or saving.
+The ceiling for two cores is measured beside it: the same chunks evaluated by one worker,
+then by two started at the same instant, with no files, assembly or saving.
 
 A larger grid (the six variables at one more level) runs with one and two workers too: its
 fixed costs weigh less, as in a study's grid.
@@ -137,8 +137,8 @@ def _evaluate_blocks(shared, blocks, start_at: float) -> float:
 
 
 def _compute_ceiling(problem, levels: int, chunk_size: int, repeats: int) -> pd.DataFrame:
-    """What two cores give for the evaluation alone: the grid's chunks evaluated by this process,
-    then split between two loky workers started at the same instant, without files, assembly or
+    """What two cores give for the evaluation alone: the grid's chunks evaluated by one loky
+    worker, then split between two started at the same instant, without files, assembly or
     saving. The ratio bounds what any grid machinery can reach here."""
     import joblib
     from truckride.runlock import loky_config
@@ -150,7 +150,9 @@ def _compute_ceiling(problem, levels: int, chunk_size: int, repeats: int) -> pd.
     with joblib.parallel_config(backend="loky", n_jobs=2, inner_max_num_threads=1, **loky_config()):
         parallel = joblib.Parallel(batch_size=1)
         for rep in range(repeats):
-            one = _evaluate_blocks(shared, blocks, 0.0)
+            # One worker alone, then two: both in worker processes, so they differ only in
+            # how many cores work at once.
+            one = parallel(joblib.delayed(_evaluate_blocks)(shared, blocks, 0.0) for _ in range(1))[0]
             # 0.3 s ahead: both tasks reach their workers before the start.
             two = parallel(joblib.delayed(_evaluate_blocks)(shared, blocks[i::2], time.time() + 0.3) for i in range(2))
             rows.append({"repeat": rep + 1, "one_process_s": one, "two_processes_s": max(two)})
@@ -361,7 +363,7 @@ def main(argv=None) -> int:
         f"- Speed-up one -> two workers: **{speedup:.2f}x** (evaluation phase: "
         f"{best_eval[2] / best_eval[1]:.2f}x); target >= {TARGET_SPEEDUP}x: {ok(speedup >= TARGET_SPEEDUP)}.",
         f"- What two cores give for this work (the evaluation alone, `DesignProblem.evaluate_batch` on the "
-        f"same chunks in this process, then split between two workers started at the same instant; no "
+        f"same chunks in one worker, then split between two workers started at the same instant; no "
         f"files, assembly or saving): fastest {ceiling['one_process_s'].min():.3f} s against "
         f"{ceiling['two_processes_s'].min():.3f} s, **{ceil_ratio:.2f}x** (single repeats "
         f"{(ceiling['one_process_s'] / ceiling['two_processes_s']).min():.2f}-"

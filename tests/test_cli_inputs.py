@@ -307,3 +307,21 @@ def test_report_is_never_rebuilt_from_less(capsys, tmp_path, results):
     (d / "study.json").write_text(json.dumps(study))
     one_line_error(*run(capsys, "report", d)[::2], "built from less", "grid")
     assert (d / "report.html").read_bytes() == before
+
+
+def test_measured_rates_on_a_linear_variable_from_zero():
+    """The per-design rate is timed on designs spread over each variable's own scale: a damping
+    on a linear scale from zero (an undamped seat allowed) gives finite, positive rates, where
+    spreading in log space would have made NaN designs and refused them."""
+    import dataclasses
+
+    import numpy as np
+
+    from truckride.physics.vehicle import Vehicle
+    from truckride.problem.design import DesignProblem, default_variables
+    from truckride.study.runner import measure_rates
+    seat_k, seat_c = default_variables(Vehicle.reference(), ["seat.stiffness", "seat.damping"])
+    problem = DesignProblem(variables=[seat_k, dataclasses.replace(seat_c, scale="linear", lower=0.0)],
+                            rate_laws="linear")
+    rates = measure_rates(problem, nlp=False)
+    assert 0 < rates["s_per_design"] < 1 and np.isfinite(rates["s_per_batch"])

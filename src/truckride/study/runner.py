@@ -825,9 +825,9 @@ def measure_rates(problem: DesignProblem, nlp: bool = True) -> dict:
     # the farther it lies; designs near the baseline cost about 0.6 of a grid's (measured on
     # the default study: 4.2 against 6.8 ms).
     rng = np.random.default_rng(0)
-    lo, hi = np.log(problem.lower), np.log(problem.upper)
     for n in RATE_BATCHES:
-        X = np.exp(lo + rng.random((n, len(x0))) * (hi - lo))
+        U = rng.random((n, len(x0)))   # uniform in each variable's own scale (log or linear)
+        X = np.column_stack([v.from_unit(U[:, j]) for j, v in enumerate(problem.variables)])
         t0 = time.perf_counter()
         table = problem.evaluate_batch(X)
         times[n] = time.perf_counter() - t0

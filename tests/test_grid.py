@@ -197,9 +197,17 @@ def test_dask_cluster_loky_and_sequential_give_identical_tables(problem, full, t
     distributed = pytest.importorskip("distributed")
     loky = run_grid(problem, tmp_path / "loky", n_jobs=2, chunk_size=2, progress=False)
     seq = run_grid(problem, tmp_path / "seq", n_jobs=1, chunk_size=2, progress=False)
+    # A binary table, twice on the same workers: each run's rows go into its own file (a
+    # worker's map of the first run's file must not receive the second run's rows). Chunks of 4
+    # leave a short last one; even sizes, since the evaluator rounds the odd design of a batch
+    # differently in the last bit (a batch of one against a pair).
+    binary = [run_grid(problem, tmp_path / f"npz{k}", n_jobs=2, chunk_size=k, progress=False, table_format="npz")
+              for k in (4, 2)]
     with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
                                   dashboard_address=None) as cluster, distributed.Client(cluster) as client:
         dask = run_grid(problem, tmp_path / "dask", client=client, chunk_size=2, progress=False)
+        dask_npz = run_grid(problem, tmp_path / "dask_npz", client=client, chunk_size=2, progress=False,
+                            table_format="npz")
         assert dask.backend == "dask" and dask.workers == 2
     # The LocalCluster's workers share this disk, so they wrote every chunk file themselves
     # (and the probe that told them so is gone); this process wrote the sequential run's.
@@ -207,8 +215,15 @@ def test_dask_cluster_loky_and_sequential_give_identical_tables(problem, full, t
     assert loky.chunks_written_by_workers == loky.chunks_evaluated and seq.chunks_written_by_workers == 0
     assert not (tmp_path / "dask" / "chunks" / grid.DISK_PROBE).exists()
     assert loky.backend == "loky" and seq.backend == "sequential"
-    for res in (loky, dask, full):            # full: other chunking (default size), same numbers
+    # Workers on this host wrote the binary tables' rows into the files themselves.
+    for res in (*binary, dask_npz):
+        assert res.chunks_placed_by_workers == res.chunks_evaluated > 0
+    assert loky.chunks_placed_by_workers == seq.chunks_placed_by_workers == 0
+    for res in (loky, dask, full, *binary, dask_npz):   # full: other chunking (default size), same numbers
         pd.testing.assert_frame_equal(res.table, seq.table, check_exact=True)
+    for folder in ("npz4", "npz2", "dask_npz"):
+        pd.testing.assert_frame_equal(read_table(tmp_path / folder / "table.npz"), seq.table.reset_index(drop=True),
+                                      check_exact=True)
 
 
 def test_local_workers_write_chunk_files_that_resume_exactly(problem, tmp_path):
@@ -397,11 +412,11 @@ def test_table_format_npz_holds_the_same_table(problem, full, tmp_path):
 def test_a_failed_table_write_in_the_thread_is_raised(problem, tmp_path, monkeypatch):
     """The binary table is written in a thread beside the text files: its error reaches the
     caller, never a folder that looks complete without its table."""
-    import truckride.search.grid as grid_mod
+    from truckride.search.tablefile import NpzTableFile
 
-    def full_disk(table, path):
-        raise OSError(f"No space left on device: {path}")
-    monkeypatch.setattr(grid_mod, "write_frame_npz", full_disk)
+    def full_disk(self, table):
+        raise OSError(f"No space left on device: {self.path}")
+    monkeypatch.setattr(NpzTableFile, "_finish", full_disk)
     with pytest.raises(OSError, match="No space left"):
         run_grid(problem, tmp_path, progress=False, table_format="npz")
-    assert not (tmp_path / "table.npz").exists()
+    assert not (tmp_path / "table.npz").exists() and not (tmp_path / "table.npz.tmp").exists()

@@ -83,6 +83,16 @@ def test_atomic_write_keeps_the_old_file_when_interrupted(tmp_path, monkeypatch)
     assert target.read_text() == "old\n"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["study.json"]   # no temporary file left
 
+def test_atomic_write_fsyncs_unless_told_not_to(tmp_path, monkeypatch):
+    synced = []
+    real_fsync = os.fsync
+    monkeypatch.setattr(os, "fsync", lambda fd: synced.append(fd) or real_fsync(fd))
+    write_text_atomic(tmp_path / "kept.json", "{}\n")
+    assert len(synced) == 1
+    write_text_atomic(tmp_path / "derived.md", "text\n", fsync=False)
+    assert len(synced) == 1 and (tmp_path / "derived.md").read_text() == "text\n"
+
+
 
 # --------------------------------------------------------------------------- configuration hash
 def test_rerun_resumes_only_the_same_configuration(tmp_path):

@@ -6,7 +6,7 @@ import pandas as pd
 import pytest
 
 from truckride.errors import ParameterError
-from truckride.search.tablefile import (TableAssembler, chunk_arrays, frame_bytes, frame_from_arrays,
+from truckride.search.tablefile import (TableAssembler, chunk_arrays, frame_arrays, frame_bytes, frame_from_arrays,
                                         frame_from_bytes)
 
 
@@ -97,14 +97,66 @@ def test_flipped_byte_fails_the_crc_check(table):
 def test_writer_gives_what_np_savez_gives(table, tmp_path, rows):
     """The in-place ``.npz`` writer against ``np.savez`` (the reference writer), read back by
     ``np.load``: the same members, dtypes, shapes and values, an empty table included."""
-    from truckride.search.tablefile import _frame_arrays, write_frame_npz
+    from truckride.search.tablefile import write_frame_npz
     part = table.iloc[:rows]
     write_frame_npz(part, tmp_path / "t.npz")
     buf = io.BytesIO()
-    np.savez(buf, **_frame_arrays(part))
+    np.savez(buf, **frame_arrays(part))
     buf.seek(0)
     with np.load(tmp_path / "t.npz", allow_pickle=False) as ours, np.load(buf, allow_pickle=False) as ref:
         assert ours.files == ref.files
         for k in ref.files:
             assert ours[k].dtype == ref[k].dtype and ours[k].shape == ref[k].shape
             np.testing.assert_array_equal(ours[k], ref[k])
+
+
+def test_table_file_filled_in_place_reads_as_the_written_table(table, tmp_path):
+    """A table.npz whose float block is filled through the slot, chunk by chunk in any order
+    (as workers do), reads back bit for bit by np.load, zipfile's CRC check and read_table,
+    and is the same file as the one written in one go (a fixed time stamp: equal tables give
+    equal bytes, whichever way they were written)."""
+    import zipfile
+
+    from truckride.search.tablefile import NpzTableFile, place_floats, read_table, write_frame_npz
+    path = tmp_path / "table.npz"
+    parts = {lo: frame_arrays(table.iloc[lo:lo + 10]) for lo in range(0, len(table), 10)}
+    first = parts[0]
+    table_file = NpzTableFile(path, first["columns"].tolist(), first["float_columns"].tolist(), len(table))
+    assembler = TableAssembler(len(table), table_file)
+    for lo in (20, 0, 30, 10):
+        if lo == 30:                                   # the main process places one chunk itself
+            assembler.add(lo, parts[lo])
+        else:
+            assert place_floats(table_file.slot, lo, parts[lo])
+            assembler.add(lo, {k: v for k, v in parts[lo].items() if k != "floats"}, rows=min(10, len(table) - lo))
+    assert not path.exists()                           # not in place before it is complete
+    built = assembler.frame()
+    table_file.finish(built)
+    assert not table_file.tmp.exists()
+    with zipfile.ZipFile(path) as zf:
+        assert zf.testzip() is None                    # every member's CRC-32 checks
+    pd.testing.assert_frame_equal(read_table(path), table, check_exact=True, check_dtype=False)
+    with np.load(path, allow_pickle=False) as z:
+        np.testing.assert_array_equal(z["floats"], frame_arrays(table)["floats"])
+    write_frame_npz(table, tmp_path / "one_go.npz")
+    assert (tmp_path / "one_go.npz").read_bytes() == path.read_bytes()
+
+
+def test_table_file_refuses_other_chunks_and_can_be_discarded(table, tmp_path):
+    from truckride.search.tablefile import NpzTableFile, place_floats
+    arrays = frame_arrays(table)
+    table_file = NpzTableFile(tmp_path / "t.npz", arrays["columns"].tolist(), arrays["float_columns"].tolist(),
+                              len(table))
+    other = frame_arrays(table.assign(extra=1.0))
+    with pytest.raises(ParameterError, match="other float columns"):
+        place_floats(table_file.slot, 0, other)
+    with pytest.raises(ParameterError, match="rows 30..66 of a table of 37"):
+        place_floats(table_file.slot, 30, arrays)
+    import dataclasses
+    assert not place_floats(dataclasses.replace(table_file.slot, host="elsewhere"), 0, arrays)
+    with pytest.raises(ParameterError, match="floats on the file's block"):
+        table_file.finish(table)                       # a table that is not on the block
+    table_file.discard()
+    assert not any(tmp_path.iterdir())
+    with pytest.raises(ParameterError, match="table shape"):
+        NpzTableFile(tmp_path / "e.npz", ["design"], [], 5)

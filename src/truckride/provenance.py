@@ -72,10 +72,11 @@ def _plain(obj):
     return str(obj)
 
 
-def write_json(path: str | Path, data: Any) -> Path:
-    """Write ``data`` as indented JSON (numpy values converted), atomically."""
+def write_json(path: str | Path, data: Any, fsync: bool = True) -> Path:
+    """Write ``data`` as indented JSON (numpy values converted), atomically (``fsync``: see
+    :func:`truckride.runlock.write_bytes_atomic`)."""
     from truckride.runlock import write_text_atomic
-    return write_text_atomic(path, json.dumps(data, indent=2, default=_plain) + "\n")
+    return write_text_atomic(path, json.dumps(data, indent=2, default=_plain) + "\n", fsync)
 
 
 def provenance(config: Any = None, wall_time_s: float | None = None, git: dict | None = None,
@@ -99,6 +100,7 @@ def provenance(config: Any = None, wall_time_s: float | None = None, git: dict |
 
 
 def write_provenance(out_dir: str | Path, config: Any = None, wall_time_s: float | None = None,
-                     git: dict | None = None, **extra) -> Path:
-    """Write ``provenance.json`` into ``out_dir`` (created if needed); returns its path."""
-    return write_json(Path(out_dir) / "provenance.json", provenance(config, wall_time_s, git, **extra))
+                     git: dict | None = None, *, fsync: bool = True, **extra) -> Path:
+    """Write ``provenance.json`` into ``out_dir`` (created if needed); returns its path.
+    ``fsync``: see :func:`truckride.runlock.write_bytes_atomic`."""
+    return write_json(Path(out_dir) / "provenance.json", provenance(config, wall_time_s, git, **extra), fsync)

@@ -39,8 +39,14 @@ class LockedError(TruckrideError):
 
 
 # --------------------------------------------------------------------------- atomic writes
-def write_bytes_atomic(path: str | Path, data: bytes) -> Path:
-    """Write ``data`` to ``path`` through a temporary file and a rename (never a partial file)."""
+def write_bytes_atomic(path: str | Path, data: bytes, fsync: bool = True) -> Path:
+    """Write ``data`` to ``path`` through a temporary file and a rename (never a partial file).
+
+    ``fsync``: flush the file to the disk before the rename, so that it survives a power cut
+    too. A file derived from larger unsynced ones gains nothing by it and can wait long: on
+    ext4 (data=ordered) an fsync commits the journal, which first writes back every dirty
+    page of the file system (measured after a 30 MB grid table: 10-37 ms for a 1 kB file).
+    """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
@@ -48,7 +54,8 @@ def write_bytes_atomic(path: str | Path, data: bytes) -> Path:
         with os.fdopen(fd, "wb") as fh:
             fh.write(data)
             fh.flush()
-            os.fsync(fh.fileno())
+            if fsync:
+                os.fsync(fh.fileno())
         os.chmod(tmp, 0o644)
         os.replace(tmp, path)
     except BaseException:
@@ -60,9 +67,9 @@ def write_bytes_atomic(path: str | Path, data: bytes) -> Path:
     return path
 
 
-def write_text_atomic(path: str | Path, text: str) -> Path:
+def write_text_atomic(path: str | Path, text: str, fsync: bool = True) -> Path:
     """Write UTF-8 ``text`` atomically (see :func:`write_bytes_atomic`)."""
-    return write_bytes_atomic(path, text.encode("utf-8"))
+    return write_bytes_atomic(path, text.encode("utf-8"), fsync)
 
 
 def to_csv_atomic(df, path: str | Path, **kwargs) -> Path:

@@ -45,7 +45,8 @@ from truckride.problem.design import DesignProblem
 from truckride.errors import ParameterError, TruckrideError, unknown_name_error
 from truckride.search.nondominated import as_min_matrix, non_dominated_mask
 # read_table is part of this module's interface: a grid's table is read back with it.
-from truckride.search.tablefile import (TableAssembler, chunk_arrays, chunk_text, csv_text, frame_bytes,  # noqa: F401
+from truckride.search.tablefile import (FloatBlockSlot, NpzTableFile, TableAssembler, arrays_bytes,  # noqa: F401
+                                        chunk_arrays, chunk_text, csv_text, frame_arrays, place_floats,
                                         read_table, write_frame_npz, write_table_csv)
 from truckride.provenance import git_revision, write_json, write_provenance
 from truckride.runlock import loky_config, write_text_atomic
@@ -215,13 +216,27 @@ def evaluate_chunk(problem, start: int, X: np.ndarray) -> pd.DataFrame:
     """
     if isinstance(problem, SharedProblem):
         problem = problem.get()
-    df = problem.evaluate_batch(X)
-    df.insert(0, "design", np.arange(start, start + len(X), dtype=np.int64))
+    return _labelled(problem.evaluate_batch(X), start)
+
+
+def chunk_frame(problem, start: int, X: np.ndarray, varied=None) -> pd.DataFrame:
+    """A chunk's rows: :func:`evaluate_chunk`, with the ``varied`` column of a one-at-a-time grid."""
+    return _labelled(evaluate_chunk(problem, start, X), None, varied)
+
+
+def _labelled(df: pd.DataFrame, start: int | None, varied=None) -> pd.DataFrame:
+    """``DesignProblem.evaluate_batch`` rows with a chunk's ``design`` numbers from ``start``
+    and its ``varied`` column, where given (in place)."""
+    if start is not None:
+        df.insert(0, "design", np.arange(start, start + len(df), dtype=np.int64))
+    if varied is not None:
+        df.insert(1, "varied", list(varied))
     return df
 
 
 def chunk_bytes(problem, start: int, X: np.ndarray, varied=None, csv_rows: bool = False,
-                path: str | None = None, disk_token: str | None = None) -> tuple[int, bytes | None]:
+                path: str | None = None, disk_token: str | None = None,
+                table: FloatBlockSlot | None = None) -> tuple[int, bytes | dict | None]:
     """:func:`evaluate_chunk` as the bytes of its chunk file (``.npz``), with its ``start``.
 
     Binary columns cost a memory copy to write and read; the bytes also travel to a remote
@@ -243,14 +258,19 @@ def chunk_bytes(problem, start: int, X: np.ndarray, varied=None, csv_rows: bool 
         With ``path``, write the file only if the chunk folder's probe file
         (:data:`DISK_PROBE`) holds this token, that is if this worker sees the main process's
         folder (a LocalCluster, or a cluster on a shared file system); else return the bytes.
+    table : FloatBlockSlot, optional
+        With ``path``, also write the chunk's float block into the table file being built
+        (:class:`~truckride.search.tablefile.NpzTableFile`), if this worker is on its host,
+        and return the chunk's other arrays (a dict) in place of None.
     """
-    df = evaluate_chunk(problem, start, X)
-    if varied is not None:
-        df.insert(1, "varied", list(varied))
-    data = frame_bytes(df, csv_text(df, header=False) if csv_rows else None)
+    df = chunk_frame(problem, start, X, varied)
+    arrays = frame_arrays(df, csv_text(df, header=False) if csv_rows else None)
+    data = arrays_bytes(arrays)
     if path is None or (disk_token is not None and not _sees_folder(Path(path).parent, disk_token)):
         return start, data
     _write_bytes_atomic(data, Path(path))
+    if table is not None and place_floats(table, start, arrays):
+        return start, {k: v for k, v in arrays.items() if k not in ("floats", "csv")}
     return start, None
 
 
@@ -391,12 +411,15 @@ def _dask_client(client):
 
 
 def _execute(shared: SharedProblem, todo: list, n_jobs: int, client, on_done, csv_rows: bool = False,
-             paths: list[Path] | None = None, disk_token: str | None = None) -> tuple[str, int]:
+             paths: list[Path] | None = None, disk_token: str | None = None,
+             table: FloatBlockSlot | None = None) -> tuple[str, int]:
     """Evaluate chunks ``(index, start, X, varied)``, calling ``on_done(index, data)`` as each ends.
 
     Local worker processes write their chunk files themselves (``paths``, by index) and pass
     None as ``data``; so do dask workers that find ``disk_token`` in the chunk folder (they see
-    this process's disk). This process, and dask workers on other disks, pass the bytes."""
+    this process's disk). Those on ``table``'s host also write their float blocks into it and
+    pass the chunk's other arrays (a dict). This process, and dask workers on other disks,
+    pass the bytes."""
     if client is not None:
         backend, config = "dask", {"client": client, "scatter": [shared]}
         workers = sum(client.ncores().values())
@@ -415,7 +438,7 @@ def _execute(shared: SharedProblem, todo: list, n_jobs: int, client, on_done, cs
     with joblib.parallel_config(backend=backend, n_jobs=n_jobs, **config):
         parallel = joblib.Parallel(return_as="generator_unordered", batch_size=1)
         tasks = (joblib.delayed(chunk_bytes)(shared, start, X, varied, csv_rows, str(paths[i]) if local else None,
-                                             token)
+                                             token, table if local else None)
                  for i, start, X, varied in todo)
         for start, data in parallel(tasks):
             on_done(index[start], data)
@@ -485,7 +508,7 @@ def _run_grid(problem, out_dir, method, levels, base, n_jobs, client, chunk_size
         raise ParameterError("table_format", table_format, f"must be one of {', '.join(TABLE_FORMATS)}")
     if not isinstance(problem, DesignProblem):
         raise ParameterError("problem", type(problem).__name__, "must be a DesignProblem")
-    n_workers = _check_n_jobs(n_jobs)
+    _check_n_jobs(n_jobs)  # before any work: a bad n_jobs fails at once
     if client is not None:
         client = _dask_client(client)
     designs = grid_designs(problem, method, levels, base)
@@ -504,7 +527,35 @@ def _run_grid(problem, out_dir, method, levels, base, n_jobs, client, chunk_size
     varied = designs["varied"].to_numpy() if method == "oat" else None
     n_chunks = manifest["n_chunks"]
     paths = [_chunk_path(chunk_dir, i) for i in range(n_chunks)]
-    assembler = TableAssembler(n)
+    fmt = saved_table_format(table_format, n)
+    # Evaluated here, before the workers start, so that a kernel not yet compiled on this
+    # machine is compiled once, announced, and cached for the workers to load.
+    try:
+        rows = problem.evaluate_batch(problem.baseline()[None])
+        baseline = rows.iloc[0]
+    except ParameterError:  # a baseline outside the bounds has no row to compare with
+        rows, baseline = problem.evaluate_batch(X[:1]), None
+    table_file = None
+    if fmt == "npz":
+        # A binary table is built where it will lie: workers on this host write their chunks'
+        # rows into the file (tablefile.NpzTableFile); a row labelled as a chunk's gives its columns.
+        probe = frame_arrays(_labelled(rows, 0, None if varied is None else varied[:1]), floats=False)
+        table_file = NpzTableFile(out_dir / "table.npz", probe["columns"].tolist(), probe["float_columns"].tolist(), n)
+    try:
+        return _evaluate_and_save(problem, out_dir, method, levels, n_jobs, client, chunk_size, progress,
+                                  table_format, t0, writer, revision, designs, X, varied, paths, chunk_dir,
+                                  baseline, table_file)
+    except BaseException:
+        if table_file is not None:
+            table_file.discard()
+        raise
+
+
+def _evaluate_and_save(problem, out_dir, method, levels, n_jobs, client, chunk_size, progress, table_format, t0,
+                       writer, revision, designs, X, varied, paths, chunk_dir, baseline, table_file) -> GridResult:
+    """:func:`_run_grid` from the resumed chunks on: evaluation, assembly and saving."""
+    n, n_chunks, n_workers = len(designs), len(paths), _check_n_jobs(n_jobs)
+    assembler = TableAssembler(n, table_file)
     todo = []
     for i, path in enumerate(paths):
         part = _read_chunk(path) if path.exists() else None
@@ -521,25 +572,25 @@ def _run_grid(problem, out_dir, method, levels, base, n_jobs, client, chunk_size
     bar = tqdm(total=n_chunks, initial=skipped, unit="chunk", desc=f"grid ({method}, {n} designs)",
                disable=not progress)
 
-    written_by_workers = 0
+    written_by_workers = placed_by_workers = 0
 
     def on_done(i, data):
-        nonlocal written_by_workers
-        if data is None:  # a worker on this disk wrote the file
-            data = paths[i].read_bytes()
+        nonlocal written_by_workers, placed_by_workers
+        lo = i * chunk_size
+        if isinstance(data, dict):  # a worker on this host wrote the file and the chunk's table rows
+            assembler.add(lo, data, rows=min(chunk_size, n - lo))
             written_by_workers += 1
+            placed_by_workers += 1
         else:
-            _write_bytes_atomic(data, paths[i])
-        # Parsed from the same bytes as a resumed run reads from disk: identical tables either way.
-        assembler.add(i * chunk_size, chunk_arrays(data))
+            if data is None:  # a worker on this disk wrote the file
+                data = paths[i].read_bytes()
+                written_by_workers += 1
+            else:
+                _write_bytes_atomic(data, paths[i])
+            # Parsed from the same bytes as a resumed run reads from disk: identical tables either way.
+            assembler.add(lo, chunk_arrays(data))
         bar.update(1)
 
-    # Evaluated here, before the workers start, so that a kernel not yet compiled on this
-    # machine is compiled once, announced, and cached for the workers to load.
-    try:
-        baseline = problem.evaluate_batch(problem.baseline()[None]).iloc[0]
-    except ParameterError:  # a baseline outside the bounds has no row to compare with
-        baseline = None
     # A dask worker that reads this run's token in the chunk folder shares this disk and writes
     # its chunk files itself: on a LocalCluster, or a cluster on a shared file system, the
     # chunks' bytes then never cross the network to this process (docs/cluster.md).
@@ -551,7 +602,7 @@ def _run_grid(problem, out_dir, method, levels, base, n_jobs, client, chunk_size
     try:
         backend, workers = _execute(SharedProblem(problem), todo, n_workers, client, on_done,
                                     csv_rows=saved_table_format(table_format, n) == "csv", paths=paths,
-                                    disk_token=disk_token)
+                                    disk_token=disk_token, table=None if table_file is None else table_file.slot)
     finally:
         bar.close()
         if disk_token is not None:
@@ -567,13 +618,13 @@ def _run_grid(problem, out_dir, method, levels, base, n_jobs, client, chunk_size
     if not np.array_equal(table["design"].to_numpy(), np.arange(n)):
         raise ChunkMismatchError(f"the chunks in {chunk_dir} do not number designs 0..{n - 1}; "
                                  "pass restart=True to recompute them")
-    # The table is final here: the thread writes it while the result is built.
-    table_written = None if saved_table_format(table_format, n) == "csv" \
-        else writer.submit(write_frame_npz, table, out_dir / "table.npz")
+    # The table is final here: the thread completes its file while the result is built.
+    table_written = None if table_file is None else writer.submit(table_file.finish, table)
     result = GridResult(problem=problem, table=table, baseline=baseline, method=method,
                         levels=level_counts(problem, levels), backend=backend, n_jobs=n_jobs,
                         workers=workers, chunk_size=chunk_size, chunks_evaluated=len(todo),
                         chunks_skipped=skipped, table_format=table_format)
+    result.chunks_placed_by_workers = placed_by_workers
     if saved_table_format(table_format, n) == "csv":
         # Only a CSV table is joined from the chunks' rows, and only if unchanged since.
         result._chunk_files = (_table_fingerprint(result.table), paths)
@@ -750,20 +801,23 @@ class GridResult:
         elif table_written is None:
             table_written = writer.submit(write_frame_npz, self.table, out / "table.npz")
         provenance_written = writer.submit(self._save_provenance, out, config, revision)
+        # These files are derived from the table, which (like the chunk files) is written
+        # atomically but not fsynced: an fsync of theirs would only wait for the table's pages
+        # to reach the disk (truckride.runlock.write_bytes_atomic).
         write_table_csv(self.non_dominated, out / "non_dominated.csv")
-        write_text_atomic(out / "best.toml", self.best_toml())
+        write_text_atomic(out / "best.toml", self.best_toml(), fsync=False)
         write_json(out / "best.json", {
             "design_index": int(self.best_row["design"]), "feasible": self.best.feasible,
             "design": self.best.x, "metrics": _plain_row(self.best_row),
-            "baseline": None if self.baseline is None else _plain_row(self.baseline)})
-        write_text_atomic(out / "summary.md", self.summary_markdown())
+            "baseline": None if self.baseline is None else _plain_row(self.baseline)}, fsync=False)
+        write_text_atomic(out / "summary.md", self.summary_markdown(), fsync=False)
         for job in (table_written, provenance_written):
             if job is not None:
                 job.result()  # re-raises the thread's error, if any
         return out
 
     def _save_provenance(self, out: Path, config: dict, revision: Future | None) -> None:
-        write_provenance(out, config, self.wall_time_s, git=None if revision is None else revision.result(),
+        write_provenance(out, config, self.wall_time_s, git=None if revision is None else revision.result(), fsync=False,
                          backend=self.backend, n_jobs=self.n_jobs, workers=self.workers,
                          grid={"method": self.method, "levels": self.levels, "n_designs": self.n_designs,
                                "chunk_size": self.chunk_size, "chunks_evaluated": self.chunks_evaluated,

@@ -9,7 +9,7 @@ rate with two.
 
 ``--dask`` adds a dask.distributed LocalCluster of two single-threaded worker processes to
 the alternation (target: within 15 % of loky's two-worker rate, and the same table bit for
-bit as loky with one and two workers), then runs a 10^6-design grid (the six variables at
+bit as loky with one and two workers), then runs the 10^6-design grid (the six variables at
 10 levels) on it and projects, from the measured rate per core, the time of the 12-variable
 5-level grid (5^12 = 2.4e8 designs) on 64 cores. ``docs/cluster.md`` explains cluster runs.
 
@@ -22,8 +22,9 @@ load.
 The ceiling for two cores is measured beside it: the same chunks evaluated by one worker,
 then by two started at the same instant, with no files, assembly or saving.
 
-A larger grid (the six variables at one more level) runs with one and two workers too: its
-fixed costs weigh less, as in a study's grid.
+A larger grid (the six variables at one more level) and a study-sized one (10 levels: 10^6
+designs, ``--large-repeats`` pairs) run with one and two workers too: their fixed costs weigh
+less, the second's not at all.
 
 Writes ``results/benchmarks/grid.md`` and ``grid.csv``. ``--quick``: 3 levels, one repeat, a
 4,096-design "large" grid, written under ``results/_scratch/benchmarks``.
@@ -233,26 +234,33 @@ def _dask_lines(warm, best, large) -> list[str]:
     return out
 
 
-def _larger_lines(larger: pd.DataFrame) -> list[str]:
-    """The one- and two-worker runs of the larger grid: its speed-up against the target."""
-    best = larger.groupby("n_jobs")[["rate", "rate_evaluate", "rate_per_cpu_s"]].max()
-    speedup = best.loc[2, "rate"] / best.loc[1, "rate"]
-    first = larger.iloc[0]
-    out = ["", "## A larger grid", "",
-           f"The same six variables at one more level: {int(first['designs']):,} designs x "
-           f"{int(first['scenarios'])} scenarios, chunks of {int(first['chunk_size'])}; one and two loky workers "
-           f"alternating, {len(larger) // 2} time(s) each, the fastest run counting. The fixed costs of a run "
-           "(set-up, assembly, saving) are a smaller share of it than of the grid above.", "",
+def _pair_speedup(runs: pd.DataFrame) -> float:
+    """Two-worker over one-worker rate, fastest run of each."""
+    best = runs.groupby("n_jobs")["rate"].max()
+    return best.loc[2] / best.loc[1]
+
+
+def _pair_lines(title: str, intro: str, runs: pd.DataFrame) -> list[str]:
+    """One- and two-worker runs of one grid: rates, the speed-up against the target, each run."""
+    best = runs.groupby("n_jobs")[["rate", "rate_evaluate", "rate_per_cpu_s"]].max()
+    speedup = _pair_speedup(runs)
+    first = runs.iloc[0]
+    out = ["", f"## {title}", "",
+           f"{intro} {int(first['designs']):,} designs x {int(first['scenarios'])} scenarios, chunks of "
+           f"{int(first['chunk_size'])}; one and two loky workers alternating, {len(runs) // 2} time(s) each, "
+           "the fastest run counting.", "",
            "| workers | rate (designs x scenarios / s) | per core | evaluation phase only | per CPU second |",
            "|---:|---:|---:|---:|---:|"]
     for n in (1, 2):
         out.append(f"| {n} | {best.loc[n, 'rate']:.0f} | {best.loc[n, 'rate'] / n:.0f} | "
                    f"{best.loc[n, 'rate_evaluate']:.0f} | {best.loc[n, 'rate_per_cpu_s']:.0f} |")
     ok = "met" if speedup >= TARGET_SPEEDUP else "NOT met"
-    out += ["", f"- Speed-up one -> two workers: **{speedup:.2f}x**; target >= {TARGET_SPEEDUP}x: {ok}.",
+    evaluation = best.loc[2, "rate_evaluate"] / best.loc[1, "rate_evaluate"]
+    out += ["", f"- Speed-up one -> two workers: **{speedup:.2f}x** (evaluation phase {evaluation:.2f}x); "
+            f"target >= {TARGET_SPEEDUP}x: {ok}.",
             "", "| run | workers | wall (s) | set-up (s) | evaluation (s) | assembly (s) | saving (s) | "
             "other cores busy |", "|---|---:|---:|---:|---:|---:|---:|---:|"]
-    for _, r in larger.iterrows():
+    for _, r in runs.iterrows():
         out.append(f"| {r['run']} | {r['backend']} x{r['n_jobs']} | {r['wall_s']:.2f} | {r['setup_s']:.2f} | "
                    f"{r['evaluate_s']:.2f} | {r['assemble_s']:.2f} | {r['save_s']:.2f} | "
                    f"{r['other_cores_busy']:.2f} |")
@@ -273,7 +281,10 @@ def main(argv=None) -> int:
     parser.add_argument("--dask", action="store_true",
                         help="also a 2-worker dask LocalCluster, and a 10^6-design grid on it")
     parser.add_argument("--large-levels", type=int, default=None,
-                        help="levels of the large --dask grid (default 10: 10^6 designs; --quick 4)")
+                        help="levels of the study-sized grid (default 10: 10^6 designs; --quick 4), run on one "
+                             "and two loky workers and, with --dask, on the cluster")
+    parser.add_argument("--large-repeats", type=int, default=2,
+                        help="runs of the study-sized grid per worker count (default 2: about 100 s a pair here)")
     parser.add_argument("--out", type=Path, default=None,
                         help="output folder (default results/benchmarks; --quick: results/_scratch/benchmarks)")
     args = parser.parse_args(argv)
@@ -308,13 +319,21 @@ def main(argv=None) -> int:
             for n_jobs in (1, 2):
                 row, _ = _run(problem, levels + 1, n_jobs, tmp / f"larger-{n_jobs}-{rep}", f"larger {rep + 1}")
                 rows.append(row)
+        # The size of grid a study runs (10^6 designs): fixed costs are about 3 % of it.
+        large_levels = args.large_levels or (4 if args.quick else 10)
+        for rep in range(1 if args.quick else args.large_repeats):
+            for n_jobs in (1, 2):
+                row, table = _run(problem, large_levels, n_jobs, tmp / "study-size", f"study size {rep + 1}")
+                del table  # 2 GB: one at a time
+                rows.append(row)
         if client is not None:
-            large = _large_run(problem, client, tmp / "large", args.large_levels or (4 if args.quick else 10))
+            large = _large_run(problem, client, tmp / "large", large_levels)
     identical = all(tables[1].equals(t) for t in tables.values())
 
     df = pd.DataFrame(rows)
     larger = df[df["run"].str.startswith("larger")]
-    df = df[~df["run"].str.startswith("larger")]
+    study_size = df[df["run"].str.startswith("study size")]
+    df = df[~df["run"].str.startswith(("larger", "study size"))]
     warm = df[df["run"] != "cold-start"]
     loky = warm[(warm["backend"] != "dask") & (warm["table"] == "npz")]
     csv_rate = warm[warm["table"] == "csv"]["rate"].max()
@@ -336,7 +355,9 @@ def main(argv=None) -> int:
     room = (f"at most {allowed:.3f} s" if allowed > 0 else "no room at all: the ceiling is below the target")
 
     args.out.mkdir(parents=True, exist_ok=True)
-    pd.concat([df, larger]).to_csv(args.out / "grid.csv", index=False, float_format="%.6g")
+    pd.concat([df, larger, study_size]).to_csv(args.out / "grid.csv", index=False, float_format="%.6g")
+    by_size = [(int(cold["designs"]), speedup), (int(larger.iloc[0]["designs"]), _pair_speedup(larger)),
+               (int(study_size.iloc[0]["designs"]), _pair_speedup(study_size))]
     ok = lambda flag: "met" if flag else "NOT met"  # noqa: E731
     cmd = "python studies/benchmark_grid.py" + (" " + " ".join(sys.argv[1:]) if argv is None and sys.argv[1:] else "")
     rev = git_revision(ROOT)
@@ -353,6 +374,11 @@ def main(argv=None) -> int:
         "per CPU second divides by the CPU time of all the run's processes instead (what one core does "
         "when it is not waiting for the shared machine). "
         f"Each configuration ran {repeats} time(s), alternating; the fastest run counts.", "",
+        "Two-worker speed-up by grid size (target >= 1.8x): "
+        + "; ".join(f"{n:,} designs {x:.2f}x ({ok(x >= TARGET_SPEEDUP)})" for n, x in by_size)
+        + f". A run's fixed costs (set-up, assembly, saving: {fixed:.3f} s in the fastest two-worker run "
+        "of the first grid) weigh on a grid of a second or two and vanish on the study-sized one, where "
+        "the evaluation's own scaling on this machine's two cores sets the speed-up (sections below).", "",
         "| workers | rate (designs x scenarios / s) | per core | evaluation phase only | per CPU second |",
         "|---:|---:|---:|---:|---:|",
     ]
@@ -397,7 +423,9 @@ def main(argv=None) -> int:
         lines.append(f"| {r['run']} | {r['backend']} x{r['n_jobs']} | {r['table']} | {r['wall_s']:.2f} | {r['rate']:.0f} | "
                      f"{r['rate_per_cpu_s']:.0f} | {r['other_cores_busy']:.2f} | "
                      f"{r['load1_before']:.2f} | {r['load1_after']:.2f} |")
-    lines += _larger_lines(larger)
+    lines += _pair_lines("A larger grid", "The same six variables at one more level:", larger)
+    lines += _pair_lines("A study-sized grid", f"The same six variables at {large_levels} levels, the size of "
+                         "grid a study runs (docs/cluster.md):", study_size)
     if client is not None or large is not None:
         lines += _dask_lines(warm, best, large)
     (args.out / "grid.md").write_text("\n".join(lines) + "\n")

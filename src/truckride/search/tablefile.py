@@ -9,7 +9,6 @@ from __future__ import annotations
 import csv
 import io
 import os
-import secrets
 import socket
 import struct
 import zipfile
@@ -217,7 +216,7 @@ class NpzTableFile:
         self._zip.skip(8 * shape[0] * shape[1])
         self._fp.truncate(self._zip.pos)           # a sparse file: nothing is written twice
         self.slot = FloatBlockSlot(str(self.tmp), offset + len(self._header), shape, tuple(self.float_columns),
-                                   secrets.token_hex(8), socket.gethostname())
+                                   socket.gethostname())
         #: The float block, (float columns, rows), as a plain array on the shared pages.
         self.block = np.memmap(self.tmp, dtype="<f8", mode="r+", offset=self.slot.offset,
                                shape=shape).view(np.ndarray)
@@ -266,12 +265,7 @@ class FloatBlockSlot:
     offset: int
     shape: tuple[int, int]
     float_columns: tuple[str, ...]
-    #: New for every file, so a process never writes through a map of an earlier one.
-    token: str
     host: str
-
-
-_OPEN_BLOCK: dict[str, tuple[str, np.ndarray]] = {}
 
 
 def place_floats(slot: FloatBlockSlot, start: int, arrays: dict[str, np.ndarray]) -> bool:
@@ -293,12 +287,12 @@ def place_floats(slot: FloatBlockSlot, start: int, arrays: dict[str, np.ndarray]
     if start < 0 or start + block.shape[1] > slot.shape[1]:
         raise ParameterError("chunk", start, f"gives rows {start}..{start + block.shape[1] - 1} of a table of "
                              f"{slot.shape[1]} rows")
-    cached = _OPEN_BLOCK.get("slot")
-    if cached is None or cached[0] != slot.token:
-        _OPEN_BLOCK.clear()   # one file at a time: the map of a finished one goes
-        _OPEN_BLOCK["slot"] = cached = (slot.token, np.memmap(slot.path, dtype="<f8", mode="r+", offset=slot.offset,
-                                                              shape=slot.shape))
-    cached[1][:, start:start + block.shape[1]] = block
+    # Mapped for this chunk only: a map kept between chunks would count the pages written so
+    # far in the worker's resident memory, which loky takes for a leak (it restarts a worker
+    # that grows by 300 MB) and which would pin a deleted file's pages. Mapping costs tens of us.
+    target = np.memmap(slot.path, dtype="<f8", mode="r+", offset=slot.offset, shape=slot.shape)
+    target[:, start:start + block.shape[1]] = block
+    del target  # unmapped here; the pages stay in the file's page cache
     return True
 
 

@@ -624,11 +624,11 @@ def _evaluate_and_save(problem, out_dir, method, levels, n_jobs, client, chunk_s
                         levels=level_counts(problem, levels), backend=backend, n_jobs=n_jobs,
                         workers=workers, chunk_size=chunk_size, chunks_evaluated=len(todo),
                         chunks_skipped=skipped, table_format=table_format)
-    result.chunks_placed_by_workers = placed_by_workers
     if saved_table_format(table_format, n) == "csv":
         # Only a CSV table is joined from the chunks' rows, and only if unchanged since.
         result._chunk_files = (_table_fingerprint(result.table), paths)
     result.chunks_written_by_workers = written_by_workers
+    result.chunks_placed_by_workers = placed_by_workers
     t4 = time.perf_counter()
     result.timings.update(setup_s=t1 - t0, evaluate_s=t2 - t1, assemble_s=t4 - t2)
     result.wall_time_s = t4 - t0
@@ -682,6 +682,9 @@ class GridResult:
     #: Chunks of this run whose files a worker wrote itself (loky workers, and dask workers on
     #: this process's disk); the rest this process wrote from the bytes it received.
     chunks_written_by_workers: int = field(default=0, init=False)
+    #: Chunks of this run whose rows a worker on this host wrote into ``table.npz`` itself
+    #: (tablefile.NpzTableFile); this process placed the rest.
+    chunks_placed_by_workers: int = field(default=0, init=False)
 
     def __post_init__(self):
         self.table.index = pd.Index(self.table["design"].to_numpy(), name=None)

@@ -39,6 +39,7 @@ for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
 import argparse  # noqa: E402
 import datetime as _dt  # noqa: E402
 import platform  # noqa: E402
+import shutil  # noqa: E402
 import sys  # noqa: E402
 import tempfile  # noqa: E402
 import time  # noqa: E402
@@ -323,8 +324,12 @@ def main(argv=None) -> int:
         large_levels = args.large_levels or (4 if args.quick else 10)
         for rep in range(1 if args.quick else args.large_repeats):
             for n_jobs in (1, 2):
-                row, table = _run(problem, large_levels, n_jobs, tmp / "study-size", f"study size {rep + 1}")
+                # A fresh folder each time, as above: clearing an earlier run's 2 GB of chunks and
+                # replacing its table would add seconds of file-system work to the run.
+                out = tmp / f"study-size-{n_jobs}-{rep}"
+                row, table = _run(problem, large_levels, n_jobs, out, f"study size {rep + 1}")
                 del table  # 2 GB: one at a time
+                shutil.rmtree(out)
                 rows.append(row)
         if client is not None:
             large = _large_run(problem, client, tmp / "large", large_levels)

@@ -97,6 +97,9 @@ def _cpu_snapshot() -> tuple[int, int]:
 
 
 def _run(problem, levels, n_jobs, out, label, client=None, table_format="npz"):
+    # Each run starts with the earlier runs' files on disk, so that the kernel does not write
+    # them back during this one (its flusher threads would take cores from this run's workers).
+    os.sync()
     load0 = os.getloadavg()
     cpu0 = _cpu_snapshot()
     t0 = time.perf_counter()
@@ -241,6 +244,13 @@ def _pair_speedup(runs: pd.DataFrame) -> float:
     return best.loc[2] / best.loc[1]
 
 
+def _single_pairs(runs: pd.DataFrame) -> str:
+    """The spread of the speed-up over single repeats (a one- and a two-worker run side by side)."""
+    ratios = (runs.groupby("run").apply(lambda g: g.loc[g["n_jobs"] == 2, "rate"].max()
+                                        / g.loc[g["n_jobs"] == 1, "rate"].max(), include_groups=False))
+    return f"single repeats {ratios.min():.2f}-{ratios.max():.2f}x"
+
+
 def _pair_lines(title: str, intro: str, runs: pd.DataFrame) -> list[str]:
     """One- and two-worker runs of one grid: rates, the speed-up against the target, each run."""
     best = runs.groupby("n_jobs")[["rate", "rate_evaluate", "rate_per_cpu_s"]].max()
@@ -257,8 +267,8 @@ def _pair_lines(title: str, intro: str, runs: pd.DataFrame) -> list[str]:
                    f"{best.loc[n, 'rate_evaluate']:.0f} | {best.loc[n, 'rate_per_cpu_s']:.0f} |")
     ok = "met" if speedup >= TARGET_SPEEDUP else "NOT met"
     evaluation = best.loc[2, "rate_evaluate"] / best.loc[1, "rate_evaluate"]
-    out += ["", f"- Speed-up one -> two workers: **{speedup:.2f}x** (evaluation phase {evaluation:.2f}x); "
-            f"target >= {TARGET_SPEEDUP}x: {ok}.",
+    out += ["", f"- Speed-up one -> two workers: **{speedup:.2f}x** (evaluation phase {evaluation:.2f}x; "
+            f"{_single_pairs(runs)}); target >= {TARGET_SPEEDUP}x: {ok}.",
             "", "| run | workers | wall (s) | set-up (s) | evaluation (s) | assembly (s) | saving (s) | "
             "other cores busy |", "|---|---:|---:|---:|---:|---:|---:|---:|"]
     for _, r in runs.iterrows():
@@ -381,7 +391,9 @@ def main(argv=None) -> int:
         f"Each configuration ran {repeats} time(s), alternating; the fastest run counts.", "",
         "Two-worker speed-up by grid size (target >= 1.8x): "
         + "; ".join(f"{n:,} designs {x:.2f}x ({ok(x >= TARGET_SPEEDUP)})" for n, x in by_size)
-        + f". A run's fixed costs (set-up, assembly, saving: {fixed:.3f} s in the fastest two-worker run "
+        + ". The machine's two cores are shared and its speed drifts from run to run, so single "
+        "repeats spread widely (below); each run starts after `os.sync()`, so that no earlier run's "
+        "files are written back during it." + f" A run's fixed costs (set-up, assembly, saving: {fixed:.3f} s in the fastest two-worker run "
         "of the first grid) weigh on a grid of a second or two and vanish on the study-sized one, where "
         "the evaluation's own scaling on this machine's two cores sets the speed-up (sections below).", "",
         "| workers | rate (designs x scenarios / s) | per core | evaluation phase only | per CPU second |",
@@ -392,7 +404,8 @@ def main(argv=None) -> int:
     lines += [
         "",
         f"- Speed-up one -> two workers: **{speedup:.2f}x** (evaluation phase: "
-        f"{best_eval[2] / best_eval[1]:.2f}x); target >= {TARGET_SPEEDUP}x: {ok(speedup >= TARGET_SPEEDUP)}.",
+        f"{best_eval[2] / best_eval[1]:.2f}x; {_single_pairs(loky)}); target >= {TARGET_SPEEDUP}x: "
+        f"{ok(speedup >= TARGET_SPEEDUP)}.",
         f"- What two cores give for this work (the evaluation alone, `DesignProblem.evaluate_batch` on the "
         f"same chunks in one worker, then split between two workers started at the same instant; no "
         f"files, assembly or saving): fastest {ceiling['one_process_s'].min():.3f} s against "

@@ -187,6 +187,15 @@ class _cluster:
             self.cluster.close()
 
 
+def _on_fresh_cluster(problem, run):
+    """``run(client)`` on a LocalCluster started for it and warmed up on a small grid (imports
+    and kernels loaded in its workers), then closed: an idle cluster beside the loky runs keeps
+    waking its five processes, which takes time from two loky workers but not from one."""
+    with _cluster(True) as client, tempfile.TemporaryDirectory(prefix="benchmark_grid-warm-") as warm:
+        run_grid(problem, warm, levels=3, client=client, progress=False, restart=True)
+        return run(client)
+
+
 def _worker_rss_mb(client) -> dict:
     import resource
 
@@ -309,18 +318,20 @@ def main(argv=None) -> int:
                             scenarios=list(DEFAULT_SCENARIOS), rate_laws="linear")
 
     rows, tables, large = [], {}, None
-    with tempfile.TemporaryDirectory(prefix="benchmark_grid-") as tmp, _cluster(args.dask) as client:
+    with tempfile.TemporaryDirectory(prefix="benchmark_grid-") as tmp:
         tmp = Path(tmp)
         # Start-up: the first two-worker run spawns the processes and imports the package there.
         _shutdown_workers()
         row, _ = _run(problem, levels, 2, tmp / "cold", "cold-start")
         rows.append(row)
-        configs = [(1, None, "npz"), (2, None, "npz")] + ([(2, client, "npz")] if client is not None else []) \
-            + [(2, None, "csv")]
+        configs = [(1, False, "npz"), (2, False, "npz")] + ([(2, True, "npz")] if args.dask else []) \
+            + [(2, False, "csv")]
         for rep in range(repeats):
-            for n_jobs, cl, fmt in configs:
-                key = "dask" if cl is not None else n_jobs if fmt == "npz" else "2 (table.csv)"
-                row, table = _run(problem, levels, n_jobs, tmp / f"{key}-{rep}", f"repeat {rep + 1}", cl, fmt)
+            for n_jobs, on_dask, fmt in configs:
+                key = "dask" if on_dask else n_jobs if fmt == "npz" else "2 (table.csv)"
+                args_run = (problem, levels, n_jobs, tmp / f"{key}-{rep}", f"repeat {rep + 1}")
+                row, table = _on_fresh_cluster(problem, lambda client: _run(*args_run, client, fmt)) if on_dask \
+                    else _run(*args_run, None, fmt)
                 rows.append(row)
                 tables.setdefault(key, table)
         ceiling = _compute_ceiling(problem, levels, int(rows[0]["chunk_size"]), repeats)
@@ -341,8 +352,8 @@ def main(argv=None) -> int:
                 del table  # 2 GB: one at a time
                 shutil.rmtree(out)
                 rows.append(row)
-        if client is not None:
-            large = _large_run(problem, client, tmp / "large", large_levels)
+        if args.dask:
+            large = _on_fresh_cluster(problem, lambda client: _large_run(problem, client, tmp / "large", large_levels))
     identical = all(tables[1].equals(t) for t in tables.values())
 
     df = pd.DataFrame(rows)
@@ -444,7 +455,7 @@ def main(argv=None) -> int:
     lines += _pair_lines("A larger grid", "The same six variables at one more level:", larger)
     lines += _pair_lines("A study-sized grid", f"The same six variables at {large_levels} levels, the size of "
                          "grid a study runs (docs/cluster.md):", study_size)
-    if client is not None or large is not None:
+    if args.dask:
         lines += _dask_lines(warm, best, large)
     (args.out / "grid.md").write_text("\n".join(lines) + "\n")
     write_json(args.out / "grid.provenance.json", provenance({"benchmark": "grid", "argv": argv}))

@@ -197,10 +197,11 @@ def _on_fresh_cluster(problem, run):
 
 
 def _worker_rss_mb(client) -> dict:
-    import resource
-
     def peak():
-        return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+        # VmHWM, not getrusage's ru_maxrss: Linux keeps ru_maxrss across exec, so a worker
+        # started from a large main process would report the main process's peak.
+        with open("/proc/self/status") as f:
+            return next(int(line.split()[1]) for line in f if line.startswith("VmHWM:")) / 1024
     return client.run(peak)
 
 
@@ -216,7 +217,7 @@ def _large_run(problem, client, out, levels: int) -> dict:
     return row
 
 
-def _dask_lines(warm, best, large) -> list[str]:
+def _dask_lines(warm, best, large, study_size) -> list[str]:
     dask = warm[warm["backend"] == "dask"]
     out = ["", "## dask.distributed", ""]
     if len(dask):
@@ -227,6 +228,10 @@ def _dask_lines(warm, best, large) -> list[str]:
                    f"{int(dask['chunks_written_by_workers'].sum())} of {int(dask['chunks'].sum())} chunk files "
                    "themselves (they see this process's disk, docs/cluster.md); loky's workers write theirs too.")
     if large is not None:
+        loky_large = study_size.loc[study_size["n_jobs"] == 2, "rate"].max()
+        out.append(f"- On the study-sized grid (above): {large['rate'] / loky_large:.2f} of loky's two-worker rate "
+                   f"(target >= {TARGET_DASK}: {'met' if large['rate'] / loky_large >= TARGET_DASK else 'NOT met'}); "
+                   "a task's scheduling costs a few milliseconds, a smaller share of a larger chunk.")
         per_core = large["rate"] / 2
         work = PROJECTED_DESIGNS * large["scenarios"]
         hours = work / (PROJECTED_CORES * per_core) / 3600
@@ -456,7 +461,7 @@ def main(argv=None) -> int:
     lines += _pair_lines("A study-sized grid", f"The same six variables at {large_levels} levels, the size of "
                          "grid a study runs (docs/cluster.md):", study_size)
     if args.dask:
-        lines += _dask_lines(warm, best, large)
+        lines += _dask_lines(warm, best, large, study_size)
     (args.out / "grid.md").write_text("\n".join(lines) + "\n")
     write_json(args.out / "grid.provenance.json", provenance({"benchmark": "grid", "argv": argv}))
     print("\n".join(lines))

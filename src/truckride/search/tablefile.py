@@ -80,13 +80,7 @@ def _write_npz(fp, arrays: dict[str, np.ndarray]) -> None:
     """
     archive = _StoredZip(fp)
     for name, a in arrays.items():
-        a = np.ascontiguousarray(a)
-        if a.dtype.hasobject:
-            raise ParameterError(f"column array {name}", a.dtype, "must not hold Python objects")
-        # Numeric buffers go as they are; text (a few names) as a copy, since a memoryview
-        # of a unicode array cannot be cast to bytes.
-        payload = memoryview(a).cast("B") if a.dtype.kind in "biuf" and a.size else a.tobytes()
-        archive.add(f"{name}.npy", _npy_header(a.dtype, a.shape), payload)
+        archive.add_array(name, a)
     archive.close()
 
 
@@ -128,7 +122,8 @@ class _StoredZip:
         self.pos = 0
         self.entries: list[list] = []   # [name, crc, size, header offset]
 
-    def _write(self, data) -> None:
+    def write(self, data) -> None:
+        """Bytes of the current member (or of the directory, from ``close``)."""
         self.fp.write(data)
         self.pos += memoryview(data).nbytes
 
@@ -137,19 +132,26 @@ class _StoredZip:
                             _LOCAL_ZIP64.size)
                 + name + _LOCAL_ZIP64.pack(1, _LOCAL_ZIP64.size - 4, size, size))
 
-    def add(self, name: str, header: bytes, payload) -> None:
-        """A member of ``header`` then ``payload`` (bytes-like), its CRC-32 taken first."""
+    def add_array(self, name: str, a: np.ndarray) -> None:
+        """Member ``<name>.npy``: the array's ``.npy`` header and data, its CRC-32 taken first."""
+        a = np.ascontiguousarray(a)
+        if a.dtype.hasobject:
+            raise ParameterError(f"column array {name}", a.dtype, "must not hold Python objects")
+        header = _npy_header(a.dtype, a.shape)
+        # Numeric buffers go as they are; text (a few names) as a copy, since a memoryview
+        # of a unicode array cannot be cast to bytes.
+        payload = memoryview(a).cast("B") if a.dtype.kind in "biuf" and a.size else a.tobytes()
         crc = zlib.crc32(payload, zlib.crc32(header))
-        self.begin(name, len(header) + memoryview(payload).nbytes, crc)
-        self._write(header)
-        self._write(payload)
+        self.begin(f"{name}.npy", len(header) + memoryview(payload).nbytes, crc)
+        self.write(header)
+        self.write(payload)
 
     def begin(self, name: str, size: int, crc: int = 0) -> int:
         """Write a member's local header for ``size`` bytes of data; returns the data's offset.
         Its data follow (written, or reserved by the caller), and ``set_crc`` may set its CRC."""
         encoded = name.encode()
         self.entries.append([encoded, crc, size, self.pos])
-        self._write(self._local_header(encoded, crc, size))
+        self.write(self._local_header(encoded, crc, size))
         return self.pos
 
     def skip(self, nbytes: int) -> None:
@@ -168,15 +170,15 @@ class _StoredZip:
         """The central directory and the end records (the file object stays open)."""
         start = self.pos
         for name, crc, size, offset in self.entries:
-            self._write(_CENTRAL.pack(0x02014B50, _MADE_BY, _VERSION, 0, 0, 0, _DOS_DATE, crc, _FULL32, _FULL32,
+            self.write(_CENTRAL.pack(0x02014B50, _MADE_BY, _VERSION, 0, 0, 0, _DOS_DATE, crc, _FULL32, _FULL32,
                                       len(name), _CENTRAL_ZIP64.size, 0, 0, 0, 0o644 << 16, _FULL32)
                         + name + _CENTRAL_ZIP64.pack(1, _CENTRAL_ZIP64.size - 4, size, size, offset))
         size_cd, n = self.pos - start, len(self.entries)
         end64 = self.pos
-        self._write(_ZIP64_END.pack(0x06064B50, _ZIP64_END.size - 12, _MADE_BY, _VERSION, 0, 0, n, n, size_cd,
+        self.write(_ZIP64_END.pack(0x06064B50, _ZIP64_END.size - 12, _MADE_BY, _VERSION, 0, 0, n, n, size_cd,
                                     start))
-        self._write(_ZIP64_LOCATOR.pack(0x07064B50, 0, end64, 1))
-        self._write(_END.pack(0x06054B50, 0, 0, min(n, 0xFFFF), min(n, 0xFFFF), min(size_cd, _FULL32),
+        self.write(_ZIP64_LOCATOR.pack(0x07064B50, 0, end64, 1))
+        self.write(_END.pack(0x06054B50, 0, 0, min(n, 0xFFFF), min(n, 0xFFFF), min(size_cd, _FULL32),
                               min(start, _FULL32), 0))
 
 
@@ -212,7 +214,7 @@ class NpzTableFile:
         self._fp = open(self.tmp, "w+b")
         self._zip = _StoredZip(self._fp)
         offset = self._zip.begin("floats.npy", len(self._header) + 8 * shape[0] * shape[1])
-        self._zip._write(self._header)
+        self._zip.write(self._header)
         self._zip.skip(8 * shape[0] * shape[1])
         self._fp.truncate(self._zip.pos)           # a sparse file: nothing is written twice
         self.slot = FloatBlockSlot(str(self.tmp), offset + len(self._header), shape, tuple(self.float_columns),
@@ -241,8 +243,7 @@ class NpzTableFile:
         # Over the page cache: one pass at memory speed, the GIL released (about 10 ms for 30 MB).
         self._zip.set_crc(0, zlib.crc32(self.block, zlib.crc32(self._header)))
         for name, a in arrays.items():
-            payload = memoryview(a).cast("B") if a.dtype.kind in "biuf" and a.size else a.tobytes()
-            self._zip.add(f"{name}.npy", _npy_header(a.dtype, a.shape), payload)
+            self._zip.add_array(name, a)
         self._zip.close()
         self._fp.close()
         os.replace(self.tmp, self.path)

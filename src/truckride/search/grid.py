@@ -555,6 +555,7 @@ def _evaluate_and_save(problem, out_dir, method, levels, n_jobs, client, chunk_s
                        writer, revision, designs, X, varied, paths, chunk_dir, baseline, table_file) -> GridResult:
     """:func:`_run_grid` from the resumed chunks on: evaluation, assembly and saving."""
     n, n_chunks, n_workers = len(designs), len(paths), _check_n_jobs(n_jobs)
+    csv_table = table_file is None  # a binary table has its file from the start (_run_grid)
     assembler = TableAssembler(n, table_file)
     todo = []
     for i, path in enumerate(paths):
@@ -601,7 +602,7 @@ def _evaluate_and_save(problem, out_dir, method, levels, n_jobs, client, chunk_s
     t1 = time.perf_counter()
     try:
         backend, workers = _execute(SharedProblem(problem), todo, n_workers, client, on_done,
-                                    csv_rows=saved_table_format(table_format, n) == "csv", paths=paths,
+                                    csv_rows=csv_table, paths=paths,
                                     disk_token=disk_token, table=None if table_file is None else table_file.slot)
     finally:
         bar.close()
@@ -624,7 +625,7 @@ def _evaluate_and_save(problem, out_dir, method, levels, n_jobs, client, chunk_s
                         levels=level_counts(problem, levels), backend=backend, n_jobs=n_jobs,
                         workers=workers, chunk_size=chunk_size, chunks_evaluated=len(todo),
                         chunks_skipped=skipped, table_format=table_format)
-    if saved_table_format(table_format, n) == "csv":
+    if csv_table:
         # Only a CSV table is joined from the chunks' rows, and only if unchanged since.
         result._chunk_files = (_table_fingerprint(result.table), paths)
     result.chunks_written_by_workers = written_by_workers

@@ -48,7 +48,7 @@ from pathlib import Path  # noqa: E402
 import pandas as pd  # noqa: E402
 
 from truckride.problem.design import DEFAULT_SCENARIOS, DesignProblem, default_variables  # noqa: E402
-from truckride.search.grid import run_grid  # noqa: E402
+from truckride.search.grid import grid_designs, run_grid  # noqa: E402
 from truckride.provenance import git_revision, provenance, write_json  # noqa: E402
 from truckride.physics.vehicle import Vehicle  # noqa: E402
 
@@ -196,6 +196,31 @@ def _on_fresh_cluster(problem, run):
         return run(client)
 
 
+def _heap_effect(problem, X) -> dict:
+    """One chunk's evaluation on a fresh LocalCluster worker: fastest of 5, with its minor page
+    faults, as the nanny starts the worker (``MALLOC_TRIM_THRESHOLD_`` fixes glibc's
+    thresholds) and after ``settle_heap_thresholds`` (truckride.search.workerheap), which
+    ``run_grid``'s chunks call."""
+    def measure():
+        import resource
+        from truckride.search.workerheap import settle_heap_thresholds
+        problem.evaluate_batch(X[:10])
+
+        def fastest():
+            runs = []
+            for _ in range(5):
+                f0, t0 = resource.getrusage(resource.RUSAGE_SELF).ru_minflt, time.perf_counter()
+                problem.evaluate_batch(X)
+                runs.append((time.perf_counter() - t0, resource.getrusage(resource.RUSAGE_SELF).ru_minflt - f0))
+            return min(runs)
+        (fixed_s, fixed_faults), settled = fastest(), settle_heap_thresholds()
+        settled_s, settled_faults = fastest()
+        return {"fixed_s": fixed_s, "fixed_faults": fixed_faults, "settled": settled,
+                "settled_s": settled_s, "settled_faults": settled_faults}
+    with _cluster(True) as client:
+        return client.submit(measure, pure=False).result()
+
+
 def _worker_rss_mb(client) -> dict:
     def peak():
         # VmHWM, not getrusage's ru_maxrss: Linux keeps ru_maxrss across exec, so a worker
@@ -217,9 +242,16 @@ def _large_run(problem, client, out, levels: int) -> dict:
     return row
 
 
-def _dask_lines(warm, best, large, study_size) -> list[str]:
+def _dask_lines(warm, best, large, study_size, heap) -> list[str]:
     dask = warm[warm["backend"] == "dask"]
     out = ["", "## dask.distributed", ""]
+    if heap is not None:
+        out.append(f"- A dask worker's heap: one chunk ({heap['designs']} designs) evaluated in "
+                   f"{heap['fixed_s'] * 1e3:.1f} ms with {heap['fixed_faults']} page faults as the nanny starts the "
+                   f"worker (`MALLOC_TRIM_THRESHOLD_=65536`, which fixes glibc's mmap threshold at 128 KiB), "
+                   f"{heap['settled_s'] * 1e3:.1f} ms with {heap['settled_faults']} once `run_grid`'s first chunk "
+                   f"settles the thresholds (truckride.search.workerheap; settled: {heap['settled']}): "
+                   f"{heap['fixed_s'] / heap['settled_s']:.2f}x. Fastest of 5 each, on a fresh worker.")
     if len(dask):
         ratio = dask["rate"].max() / best[2]
         out.append(f"- LocalCluster, 2 single-threaded worker processes: {dask['rate'].max():.0f} designs x "
@@ -322,7 +354,7 @@ def main(argv=None) -> int:
     problem = DesignProblem(variables=default_variables(Vehicle.reference(), VARIABLES),
                             scenarios=list(DEFAULT_SCENARIOS), rate_laws="linear")
 
-    rows, tables, large = [], {}, None
+    rows, tables, large, heap = [], {}, None, None
     with tempfile.TemporaryDirectory(prefix="benchmark_grid-") as tmp:
         tmp = Path(tmp)
         # Start-up: the first two-worker run spawns the processes and imports the package there.
@@ -358,6 +390,8 @@ def main(argv=None) -> int:
                 shutil.rmtree(out)
                 rows.append(row)
         if args.dask:
+            chunk = grid_designs(problem, levels=levels)[problem.names].to_numpy(dtype=float)[:int(rows[0]["chunk_size"])]
+            heap = {"designs": len(chunk), **_heap_effect(problem, chunk)}
             large = _on_fresh_cluster(problem, lambda client: _large_run(problem, client, tmp / "large", large_levels))
     identical = all(tables[1].equals(t) for t in tables.values())
 
@@ -461,7 +495,7 @@ def main(argv=None) -> int:
     lines += _pair_lines("A study-sized grid", f"The same six variables at {large_levels} levels, the size of "
                          "grid a study runs (docs/cluster.md):", study_size)
     if args.dask:
-        lines += _dask_lines(warm, best, large, study_size)
+        lines += _dask_lines(warm, best, large, study_size, heap)
     (args.out / "grid.md").write_text("\n".join(lines) + "\n")
     write_json(args.out / "grid.provenance.json", provenance({"benchmark": "grid", "argv": argv}))
     print("\n".join(lines))

@@ -396,6 +396,48 @@ def test_dask_worker_killed_mid_grid_gives_the_uninterrupted_table(problem, tmp_
     pd.testing.assert_frame_equal(res.table, clean.table, check_exact=True)
 
 
+def test_dask_keeps_a_few_chunks_queued_and_cancels_the_rest_on_an_error(problem, tmp_path):
+    """On a cluster the chunks go out as earlier ones end, DASK_TASKS_PER_THREAD per worker
+    thread; a chunk that fails on its worker raises here, and the chunks not yet run are
+    cancelled, leaving the scheduler with no task of the grid."""
+    distributed = pytest.importorskip("distributed")
+
+    def grid_tasks(dask_scheduler):
+        return sum(1 for key in dask_scheduler.tasks if str(key).startswith("truckride-chunk"))
+
+    levels = {"seat.damping": 6}                    # 54 designs, one per chunk
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                  dashboard_address=None) as cluster, distributed.Client(cluster) as client:
+        queued = []
+        original = grid._execute_on_dask
+
+        def watched(client, shared, todo, on_done, *args):
+            def counting(i, data):
+                queued.append(client.run_on_scheduler(grid_tasks))
+                on_done(i, data)
+            return original(client, shared, todo, counting, *args)
+
+        grid._execute_on_dask = watched
+        try:
+            res = run_grid(problem, tmp_path / "ok", levels=levels, client=client, chunk_size=1, progress=False)
+        finally:
+            grid._execute_on_dask = original
+        assert res.chunks_evaluated == len(queued) == 54
+        assert 1 <= max(queued) <= grid.DASK_TASKS_PER_THREAD * 2, queued
+
+        # A problem that cannot be unpickled on the workers: every chunk fails there.
+        broken = grid.SharedProblem(problem)
+        broken.payload, broken.key = b"not a pickle", "broken"
+        X = problem.baseline()[None]
+        todo = [(i, i, X, None) for i in range(20)]
+        with pytest.raises(Exception, match="pickle|load"):
+            grid._execute(broken, todo, 1, client, lambda i, data: None)
+        deadline = time.monotonic() + 30
+        while client.run_on_scheduler(grid_tasks) and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert client.run_on_scheduler(grid_tasks) == 0
+
+
 def test_table_format_npz_holds_the_same_table(problem, full, tmp_path):
     """table_format="npz" saves table.npz and no table.csv; it reads back as the CSV run's
     table bit for bit (both paths are exact), and an unknown format is refused by name."""

@@ -1,8 +1,8 @@
 """Spivey-style parameter variation: full-factorial and one-at-a-time grids through joblib.
 
 ``run_grid`` enumerates designs over the levels of a :class:`~truckride.problem.design.DesignProblem`'s
-variables, evaluates them in chunks with ``joblib.Parallel`` (local processes, or a
-dask.distributed cluster when a ``Client`` is given) and checkpoints every finished chunk to
+variables, evaluates them in chunks with ``joblib.Parallel`` (local processes) or on a
+dask.distributed cluster when a ``Client`` is given, and checkpoints every finished chunk to
 ``<out_dir>/chunks/`` (binary ``.npz`` files, exact, written as each chunk ends), so an
 interrupted study resumes where it stopped; ``docs/cluster.md`` covers cluster runs. The result holds the
 whole table, the best design, the non-dominated set and the baseline, and saves them with
@@ -48,6 +48,7 @@ from truckride.search.nondominated import as_min_matrix, non_dominated_mask
 from truckride.search.tablefile import (FloatBlockSlot, NpzTableFile, TableAssembler, arrays_bytes,  # noqa: F401
                                         chunk_arrays, chunk_text, csv_text, frame_arrays, place_floats,
                                         read_table, write_frame_npz, write_table_csv)
+from truckride.search.workerheap import settle_heap_thresholds
 from truckride.provenance import git_revision, write_json, write_provenance
 from truckride.runlock import loky_config, write_text_atomic
 
@@ -199,6 +200,9 @@ class SharedProblem:
     def get(self) -> DesignProblem:
         problem = _WORKER_PROBLEMS.get(self.key)
         if problem is None:
+            # A dask worker starts with glibc's heap thresholds fixed, which makes every large
+            # temporary array cost page faults (truckride.search.workerheap).
+            settle_heap_thresholds()
             _WORKER_PROBLEMS.clear()  # one study per process at a time; drop the previous one
             problem = _WORKER_PROBLEMS[self.key] = pickle.loads(self.payload)
         return problem
@@ -421,9 +425,11 @@ def _execute(shared: SharedProblem, todo: list, n_jobs: int, client, on_done, cs
     pass the chunk's other arrays (a dict). This process, and dask workers on other disks,
     pass the bytes."""
     if client is not None:
-        backend, config = "dask", {"client": client, "scatter": [shared]}
         workers = sum(client.ncores().values())
-    elif n_jobs == 1:
+        if todo:
+            _execute_on_dask(client, shared, todo, on_done, csv_rows, paths, disk_token, table)
+        return "dask", workers
+    if n_jobs == 1:
         backend, config, workers = "sequential", {}, 1
     else:
         # Many small matrices: BLAS threads inside a worker would only compete with the others.
@@ -432,17 +438,69 @@ def _execute(shared: SharedProblem, todo: list, n_jobs: int, client, on_done, cs
     if not todo:
         return backend, workers
     index = {start: i for i, start, _, _ in todo}
-    # Workers that may write their own files: loky's (this machine), and dask's given a token.
-    local = paths is not None and (backend == "loky" or (backend == "dask" and disk_token is not None))
-    token = disk_token if backend == "dask" else None
+    local = paths is not None and backend == "loky"  # loky's workers share this disk and host
     with joblib.parallel_config(backend=backend, n_jobs=n_jobs, **config):
         parallel = joblib.Parallel(return_as="generator_unordered", batch_size=1)
         tasks = (joblib.delayed(chunk_bytes)(shared, start, X, varied, csv_rows, str(paths[i]) if local else None,
-                                             token, table if local else None)
+                                             None, table if local else None)
                  for i, start, X, varied in todo)
         for start, data in parallel(tasks):
             on_done(index[start], data)
     return backend, workers
+
+
+#: Chunks kept queued on a dask cluster per worker thread: enough that no worker waits for its
+#: next task, few enough that the scheduler holds only a few chunks' designs at a time.
+DASK_TASKS_PER_THREAD = 2
+
+
+def _execute_on_dask(client, shared: SharedProblem, todo: list, on_done, csv_rows: bool,
+                     paths: list[Path] | None, disk_token: str | None, table: FloatBlockSlot | None) -> None:
+    """:func:`_execute` on a dask cluster, through the client's futures.
+
+    The problem is scattered once to every worker. Chunks are submitted as the earlier ones
+    end, :data:`DASK_TASKS_PER_THREAD` per worker thread of the cluster as it is then (a
+    cluster that grows gets more). joblib's dask backend did the same, with two costs per
+    chunk measured on a LocalCluster (results/benchmarks/grid.md): it scatters every argument
+    above 1 kB (a chunk's designs) as data of its own before the task (joblib/_dask.py,
+    ``_to_func_args``), and it polls for results every 10 ms."""
+    import distributed
+    problem_future = client.scatter(shared, broadcast=True, hash=False)
+    pending = iter(todo)
+    running = distributed.as_completed()
+    threads = {"n": 1, "asked": -math.inf}
+
+    def submit_more():
+        # The cluster's size is asked for at most once a second: each asking is a round trip
+        # to the scheduler, which on a LocalCluster shares the cores with the workers.
+        if time.monotonic() - threads["asked"] > 1.0:
+            threads["n"], threads["asked"] = max(1, sum(client.nthreads().values())), time.monotonic()
+        while running.count() < DASK_TASKS_PER_THREAD * threads["n"]:
+            chunk = next(pending, None)
+            if chunk is None:
+                return
+            i, start, X, varied = chunk
+            path = None if paths is None else str(paths[i])
+            running.add(client.submit(_dask_chunk, problem_future, i, start, X, varied, csv_rows, path, disk_token,
+                                      table, key=f"truckride-chunk-{i}-{disk_token or secrets.token_hex(8)}",
+                                      pure=False))
+
+    try:
+        submit_more()
+        for future in running:
+            i, (_, data) = future.result()
+            future.release()
+            on_done(i, data)
+            submit_more()
+    finally:
+        # An error, or an interrupt: the cluster stops the chunks not yet done.
+        client.cancel(list(running.futures), force=True)
+        client.cancel(problem_future, force=True)
+
+
+def _dask_chunk(shared, i, *args):
+    """:func:`chunk_bytes` on a dask worker, returned with the chunk's index."""
+    return i, chunk_bytes(shared, *args)
 
 
 def run_grid(problem: DesignProblem, out_dir, method: str = "full", levels=None, base=None,
@@ -466,7 +524,7 @@ def run_grid(problem: DesignProblem, out_dir, method: str = "full", levels=None,
         Local worker processes (joblib's loky backend; 1 runs in this process; -1 all cores).
         With ``client`` the cluster's worker threads set the parallelism instead.
     client : dask.distributed.Client, optional
-        Run the chunks on this cluster (joblib's dask backend; the problem is scattered once).
+        Run the chunks on this cluster (through its futures; the problem is scattered once).
     chunk_size : int, optional
         Designs per chunk; default :func:`default_chunk_size`.
     progress : bool

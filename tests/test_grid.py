@@ -176,6 +176,28 @@ def test_changed_study_refuses_stale_chunks(problem, tmp_path):
     pd.testing.assert_frame_equal(again.table, res.table, check_exact=True)
 
 
+def test_restart_moves_the_earlier_run_aside_and_deletes_it_before_returning(problem, tmp_path):
+    """A restart renames the earlier run's chunks, manifest and table into a hidden folder that
+    the grid's file thread deletes while it runs: when run_grid returns no such folder is left,
+    only this run's chunks are there, and its table is this run's. A folder a killed run left
+    behind goes with the next run, restarted or not."""
+    first = run_grid(problem, tmp_path, levels=2, chunk_size=3, progress=False, table_format="npz")
+    assert len(list((tmp_path / "chunks").glob("chunk-*.npz"))) == 3
+    res = run_grid(problem, tmp_path, levels=3, chunk_size=5, progress=False, restart=True, table_format="npz")
+    assert not list(tmp_path.glob(grid.DISCARDED_PREFIX + "*"))
+    names = sorted(p.name for p in (tmp_path / "chunks").iterdir())
+    assert names == [f"chunk-{i:05d}.npz" for i in range(6)] + ["manifest.json"]   # 27 designs in 5s
+    pd.testing.assert_frame_equal(read_table(tmp_path / "table.npz"), res.table.reset_index(drop=True),
+                                  check_exact=True)
+    assert len(res.table) == 27 and len(first.table) == 8
+    left = tmp_path / f"{grid.DISCARDED_PREFIX}killed"
+    (left / "sub").mkdir(parents=True)
+    (left / "sub" / "chunk-00000.npz").write_bytes(b"x" * 100)
+    again = run_grid(problem, tmp_path, levels=3, chunk_size=5, progress=False, table_format="npz")
+    # Every chunk file there is this run's: all six resume against its manifest.
+    assert again.chunks_skipped == 6 and again.chunks_evaluated == 0 and not left.exists()
+
+
 def test_clear_errors(problem, tmp_path):
     with pytest.raises(ParameterError, match="empty grid"):
         run_grid(problem, tmp_path, levels=0, progress=False)
@@ -224,6 +246,17 @@ def test_dask_cluster_loky_and_sequential_give_identical_tables(problem, full, t
     for folder in ("npz4", "npz2", "dask_npz"):
         pd.testing.assert_frame_equal(read_table(tmp_path / folder / "table.npz"), seq.table.reset_index(drop=True),
                                       check_exact=True)
+
+
+def test_local_workers_format_the_front_in_parts_into_the_same_text(problem, tmp_path, monkeypatch):
+    """After a loky run the workers format non_dominated.csv in parts: the file is, byte for
+    byte, the text of the whole front formatted at once (one header, rows in order)."""
+    monkeypatch.setattr(grid, "ROWS_PER_TEXT_PART", 1)      # parts even for this small front
+    res = run_grid(problem, tmp_path, n_jobs=2, progress=False)
+    assert len(res.non_dominated) >= 2 and res.backend == "loky"
+    text = (tmp_path / "non_dominated.csv").read_text()
+    assert text == csv_text(res.non_dominated)
+    assert text.count("design,") == 1
 
 
 def test_local_workers_write_chunk_files_that_resume_exactly(problem, tmp_path):

@@ -28,6 +28,7 @@ import math
 import os
 import pickle
 import secrets
+import shutil
 import time
 import warnings
 import zipfile
@@ -47,7 +48,7 @@ from truckride.search.nondominated import as_min_matrix, non_dominated_mask
 # read_table is part of this module's interface: a grid's table is read back with it.
 from truckride.search.tablefile import (FloatBlockSlot, NpzTableFile, TableAssembler, arrays_bytes,  # noqa: F401
                                         chunk_arrays, chunk_text, csv_text, frame_arrays, place_floats,
-                                        read_table, write_frame_npz, write_table_csv)
+                                        TABLE_NAMES, read_table, write_frame_npz, write_table_csv)
 from truckride.search.workerheap import settle_heap_thresholds
 from truckride.provenance import git_revision, write_json, write_provenance
 from truckride.runlock import loky_config, write_text_atomic
@@ -58,6 +59,9 @@ NON_DOMINATED_COLUMNS = ("objective", "fifth_wheel_stroke_rms", "coupling_height
 #: Designs x scenarios one core evaluates per second, about the compiled kernel's rate on a
 #: quiet core (results/benchmarks/grid.md); only sizes the default chunks, so it need not be exact.
 NOMINAL_RATE = 20000.0
+#: Fewest rows of ``non_dominated.csv`` a local worker formats (GridResult._non_dominated_csv):
+#: about 8 ms of text, more than handing it over costs.
+ROWS_PER_TEXT_PART = 32
 #: Work per default chunk: long enough that dispatch costs little, short enough to checkpoint often.
 CHUNK_SECONDS = 1.5
 #: Small grids are still split into this many chunks so that every worker gets some.
@@ -352,16 +356,43 @@ def _manifest(problem: DesignProblem, designs: pd.DataFrame, method: str, chunk_
     }
 
 
-def _prepare_chunk_dir(chunk_dir: Path, manifest: dict, restart: bool) -> None:
-    """Check (or, with ``restart``, clear) the chunk folder and write the manifest."""
+#: Prefix of the hidden folder in ``out_dir`` that a restarted grid moves the earlier run's
+#: files into, to be deleted in the background (:func:`_discard_in_background`).
+DISCARDED_PREFIX = ".discarded-"
+
+
+def _discard_in_background(out_dir: Path, paths: list[Path], writer: ThreadPoolExecutor) -> None:
+    """Move ``paths`` (the earlier run's chunks and table) into a hidden folder of ``out_dir`` and
+    delete it, and any such folder a killed run left, in ``writer``'s thread.
+
+    A rename costs no more on a large file than on a small one, where deleting 2 GB of chunk
+    files and replacing a 2 GB table took seconds at the start and the end of a restarted
+    10^6-design grid (``results/benchmarks/grid.md``). ``run_grid`` returns only once the
+    thread is done, so the folder is gone by then."""
+    leftovers = sorted(out_dir.glob(DISCARDED_PREFIX + "*"))
+    if paths:
+        trash = out_dir / f"{DISCARDED_PREFIX}{secrets.token_hex(6)}"
+        trash.mkdir()
+        for i, p in enumerate(paths):
+            p.rename(trash / f"{i:06d}-{p.name}")   # numbered: chunks and table share no name
+        leftovers.append(trash)
+    if leftovers:
+        # A folder that cannot be deleted now is harmless, and the next run tries again.
+        writer.submit(lambda: [shutil.rmtree(p, ignore_errors=True) for p in leftovers])
+
+
+def _prepare_chunk_dir(chunk_dir: Path, manifest: dict, restart: bool, writer: ThreadPoolExecutor) -> None:
+    """Check (or, with ``restart``, clear) the chunk folder and write the manifest; ``writer``
+    deletes what a restart discards."""
     path = chunk_dir / "manifest.json"
     chunk_dir.mkdir(parents=True, exist_ok=True)
     ours = sorted(chunk_dir.glob("chunk-*.npz")) + sorted(chunk_dir.glob("chunk-*.tmp")) \
         + sorted(chunk_dir.glob("chunk-*.csv"))
+    discarded = []
     if restart:
-        for p in ours:
-            p.unlink()
-        path.unlink(missing_ok=True)
+        # The earlier run's tables go too: they describe the chunks discarded here.
+        tables = [chunk_dir.parent / name for name in TABLE_NAMES if (chunk_dir.parent / name).exists()]
+        discarded = ours + ([path] if path.exists() else []) + tables
     elif path.exists():
         try:
             old = json.loads(path.read_text())
@@ -380,6 +411,7 @@ def _prepare_chunk_dir(chunk_dir: Path, manifest: dict, restart: bool) -> None:
         raise ChunkMismatchError(
             f"{chunk_dir} holds chunk files but no manifest.json, so they cannot be checked; "
             "pass restart=True to discard them, or use another out_dir")
+    _discard_in_background(chunk_dir.parent, discarded, writer)
     for p in chunk_dir.glob("chunk-*.tmp"):  # left by a killed run
         p.unlink()
     if not path.exists():
@@ -414,6 +446,14 @@ def _dask_client(client):
     return client
 
 
+def _loky_options() -> dict:
+    """Options of ``joblib.parallel_config(backend="loky")`` for the grid's workers; the same
+    each time, so that loky keeps its workers from one call to the next."""
+    # Many small matrices: BLAS threads inside a worker would only compete with the others.
+    # The initializer ends a worker whose parent died (truckride.runlock.watch_parent).
+    return {"inner_max_num_threads": 1, **loky_config()}
+
+
 def _execute(shared: SharedProblem, todo: list, n_jobs: int, client, on_done, csv_rows: bool = False,
              paths: list[Path] | None = None, disk_token: str | None = None,
              table: FloatBlockSlot | None = None) -> tuple[str, int]:
@@ -432,9 +472,7 @@ def _execute(shared: SharedProblem, todo: list, n_jobs: int, client, on_done, cs
     if n_jobs == 1:
         backend, config, workers = "sequential", {}, 1
     else:
-        # Many small matrices: BLAS threads inside a worker would only compete with the others.
-        # The initializer ends a worker whose parent died (truckride.runlock.watch_parent).
-        backend, config, workers = "loky", {"inner_max_num_threads": 1, **loky_config()}, n_jobs
+        backend, config, workers = "loky", _loky_options(), n_jobs
     if not todo:
         return backend, workers
     index = {start: i for i, start, _, _ in todo}
@@ -579,7 +617,7 @@ def _run_grid(problem, out_dir, method, levels, base, n_jobs, client, chunk_size
     out_dir = Path(out_dir)
     chunk_dir = out_dir / "chunks"
     manifest = _manifest(problem, designs, method, chunk_size, tag)
-    _prepare_chunk_dir(chunk_dir, manifest, restart)
+    _prepare_chunk_dir(chunk_dir, manifest, restart, writer)
 
     X = designs[problem.names].to_numpy(dtype=float)
     varied = designs["varied"].to_numpy() if method == "oat" else None
@@ -866,7 +904,7 @@ class GridResult:
         # These files are derived from the table, which (like the chunk files) is written
         # atomically but not fsynced: an fsync of theirs would only wait for the table's pages
         # to reach the disk (truckride.runlock.write_bytes_atomic).
-        write_table_csv(self.non_dominated, out / "non_dominated.csv")
+        write_text_atomic(out / "non_dominated.csv", self._non_dominated_csv(), fsync=False)
         write_text_atomic(out / "best.toml", self.best_toml(), fsync=False)
         write_json(out / "best.json", {
             "design_index": int(self.best_row["design"]), "feasible": self.best.feasible,
@@ -877,6 +915,22 @@ class GridResult:
             if job is not None:
                 job.result()  # re-raises the thread's error, if any
         return out
+
+    def _non_dominated_csv(self) -> str:
+        """``non_dominated.csv``'s text (:func:`csv_text`). After a run on local workers they
+        format it in parts, at least :data:`ROWS_PER_TEXT_PART` rows each: a float's shortest
+        repr costs about 1 us, so the few hundred rows of a front (240 floats each) take tens of
+        milliseconds, which the idle workers share."""
+        front = self.non_dominated
+        parts = min(self.workers, len(front) // ROWS_PER_TEXT_PART)
+        if self.backend != "loky" or parts < 2:
+            return csv_text(front)
+        bounds = np.linspace(0, len(front), parts + 1).astype(int)
+        with joblib.parallel_config(backend="loky", n_jobs=self.n_jobs, **_loky_options()):
+            texts = joblib.Parallel(batch_size=1)(
+                joblib.delayed(csv_text)(front.iloc[lo:hi], header=k == 0)
+                for k, (lo, hi) in enumerate(zip(bounds[:-1], bounds[1:])))
+        return "".join(texts)
 
     def _save_provenance(self, out: Path, config: dict, revision: Future | None) -> None:
         write_provenance(out, config, self.wall_time_s, git=None if revision is None else revision.result(), fsync=False,

@@ -72,6 +72,26 @@ def test_full_factorial_rows_are_itertools_product_exactly(problem):
     np.testing.assert_array_equal(got, expected)
 
 
+@pytest.mark.parametrize("n, size", [(15625, 977), (46656, 2916), (10**6, 7500), (65, 64), (129, 64), (18, 4),
+                                     (64, 64), (7, 100)])
+def test_chunks_cover_the_grid_once_and_end_in_smaller_ones(n, size):
+    """Chunk starts run from 0 to n, strictly increasing. Chunks hold ``size`` designs except
+    the last two chunks' worth (size + 1 to 2 size designs), which from TAIL_MIN_CHUNK on are
+    four chunks of halving size, the last two about an eighth of those designs each; smaller
+    chunks stay as they were (equal, the last one short)."""
+    starts = grid.chunk_starts(n, size)
+    sizes = np.diff(starts)
+    assert starts[0] == 0 and starts[-1] == n and (sizes > 0).all()
+    uniform = -(-n // size)
+    if size < grid.TAIL_MIN_CHUNK or uniform < 2:
+        assert len(sizes) == uniform and (sizes[:-1] == size).all()
+        return
+    assert len(sizes) == uniform + 2 and (sizes[:-4] == size).all()
+    tail = sizes[-4:].sum()
+    assert size < tail <= 2 * size
+    np.testing.assert_allclose(sizes[-4:] / tail, [1 / 2, 1 / 4, 1 / 8, 1 / 8], atol=2 / tail)
+
+
 def test_levels_override_by_int_and_by_name(problem):
     assert len(grid_designs(problem, levels=2)) == 8
     d = grid_designs(problem, levels={"seat.damping": 4})
@@ -246,17 +266,6 @@ def test_dask_cluster_loky_and_sequential_give_identical_tables(problem, full, t
     for folder in ("npz4", "npz2", "dask_npz"):
         pd.testing.assert_frame_equal(read_table(tmp_path / folder / "table.npz"), seq.table.reset_index(drop=True),
                                       check_exact=True)
-
-
-def test_local_workers_format_the_front_in_parts_into_the_same_text(problem, tmp_path, monkeypatch):
-    """After a loky run the workers format non_dominated.csv in parts: the file is, byte for
-    byte, the text of the whole front formatted at once (one header, rows in order)."""
-    monkeypatch.setattr(grid, "ROWS_PER_TEXT_PART", 1)      # parts even for this small front
-    res = run_grid(problem, tmp_path, n_jobs=2, progress=False)
-    assert len(res.non_dominated) >= 2 and res.backend == "loky"
-    text = (tmp_path / "non_dominated.csv").read_text()
-    assert text == csv_text(res.non_dominated)
-    assert text.count("design,") == 1
 
 
 def test_local_workers_write_chunk_files_that_resume_exactly(problem, tmp_path):

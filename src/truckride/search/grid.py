@@ -59,13 +59,13 @@ NON_DOMINATED_COLUMNS = ("objective", "fifth_wheel_stroke_rms", "coupling_height
 #: Designs x scenarios one core evaluates per second, about the compiled kernel's rate on a
 #: quiet core (results/benchmarks/grid.md); only sizes the default chunks, so it need not be exact.
 NOMINAL_RATE = 20000.0
-#: Fewest rows of ``non_dominated.csv`` a local worker formats (GridResult._non_dominated_csv):
-#: about 8 ms of text, more than handing it over costs.
-ROWS_PER_TEXT_PART = 32
 #: Work per default chunk: long enough that dispatch costs little, short enough to checkpoint often.
 CHUNK_SECONDS = 1.5
 #: Small grids are still split into this many chunks so that every worker gets some.
 MIN_CHUNKS = 16
+#: Chunks of at least this many designs end the grid in smaller ones (:func:`chunk_starts`);
+#: below it a chunk's fixed cost (about 3.5 ms of evaluation set-up) would outweigh the gain.
+TAIL_MIN_CHUNK = 64
 #: Refuse grids that would not fit comfortably in memory.
 MAX_DESIGNS = 5_000_000
 #: Larger tables are saved as ``table.npz`` (exact, about 2 kB per design) instead of
@@ -73,8 +73,9 @@ MAX_DESIGNS = 5_000_000
 CSV_MAX_DESIGNS = 200_000
 #: ``run_grid(table_format=...)``: "auto" is CSV up to ``CSV_MAX_DESIGNS`` designs.
 TABLE_FORMATS = ("auto", "csv", "npz")
-#: 2: chunks as .npz (format 1 wrote CSV chunks; such folders need restart=True).
-MANIFEST_FORMAT = 2
+#: 3: chunks as .npz, the last two chunks' designs split in four (:func:`chunk_starts`). Format
+#: 2 had equal chunks, format 1 CSV chunks; such folders need restart=True.
+MANIFEST_FORMAT = 3
 
 
 class ChunkMismatchError(TruckrideError):
@@ -176,6 +177,26 @@ def default_chunk_size(n_designs: int, n_scenarios: int) -> int:
     """
     per_time = max(1, int(CHUNK_SECONDS * NOMINAL_RATE / max(n_scenarios, 1)))
     return max(1, min(per_time, math.ceil(n_designs / MIN_CHUNKS)))
+
+
+def chunk_starts(n_designs: int, chunk_size: int) -> np.ndarray:
+    """The first design of every chunk, then ``n_designs``: chunk ``i`` holds designs
+    ``starts[i]`` to ``starts[i + 1] - 1``.
+
+    Chunks hold ``chunk_size`` designs, but the last two chunks' designs (from ``chunk_size``
+    + 1 to ``2 * chunk_size``) go in four, of about 1/2, 1/4, 1/8 and 1/8 of them, when
+    ``chunk_size >= TAIL_MIN_CHUNK``. Workers take chunks in order as they finish, so with
+    equal chunks one can wait up to a chunk's time for another's last one: measured 0.04-0.10 s
+    on two workers and the 46,656-design benchmark grid (chunks of about 0.18 s), 2-6 % of its
+    run. Small last chunks bound the wait at an eighth of that, for two more evaluations'
+    set-up. The layout depends on the grid only, never on the workers.
+    """
+    starts = list(range(0, n_designs, chunk_size))
+    if chunk_size >= TAIL_MIN_CHUNK and len(starts) >= 2:
+        lo = starts[-2]
+        tail = n_designs - lo
+        starts[-2:] = [lo, lo + tail // 2, lo + tail // 2 + tail // 4, lo + tail // 2 + tail // 4 + tail // 8]
+    return np.array(starts + [n_designs], dtype=np.int64)
 
 
 # ---------------------------------------------------------------------- workers
@@ -349,7 +370,7 @@ def _manifest(problem: DesignProblem, designs: pd.DataFrame, method: str, chunk_
         "variables": problem.names,
         "n_designs": len(designs),
         "chunk_size": chunk_size,
-        "n_chunks": math.ceil(len(designs) / chunk_size),
+        "n_chunks": len(chunk_starts(len(designs), chunk_size)) - 1,
         "problem_sha256": _sha256(config),
         "designs_sha256": _sha256(X.tobytes()),
         **({} if tag is None else {"study_config_sha256": tag}),
@@ -446,14 +467,6 @@ def _dask_client(client):
     return client
 
 
-def _loky_options() -> dict:
-    """Options of ``joblib.parallel_config(backend="loky")`` for the grid's workers; the same
-    each time, so that loky keeps its workers from one call to the next."""
-    # Many small matrices: BLAS threads inside a worker would only compete with the others.
-    # The initializer ends a worker whose parent died (truckride.runlock.watch_parent).
-    return {"inner_max_num_threads": 1, **loky_config()}
-
-
 def _execute(shared: SharedProblem, todo: list, n_jobs: int, client, on_done, csv_rows: bool = False,
              paths: list[Path] | None = None, disk_token: str | None = None,
              table: FloatBlockSlot | None = None) -> tuple[str, int]:
@@ -472,7 +485,9 @@ def _execute(shared: SharedProblem, todo: list, n_jobs: int, client, on_done, cs
     if n_jobs == 1:
         backend, config, workers = "sequential", {}, 1
     else:
-        backend, config, workers = "loky", _loky_options(), n_jobs
+        # Many small matrices: BLAS threads inside a worker would only compete with the others.
+        # The initializer ends a worker whose parent died (truckride.runlock.watch_parent).
+        backend, config, workers = "loky", {"inner_max_num_threads": 1, **loky_config()}, n_jobs
     if not todo:
         return backend, workers
     index = {start: i for i, start, _, _ in todo}
@@ -651,6 +666,7 @@ def _evaluate_and_save(problem, out_dir, method, levels, n_jobs, client, chunk_s
                        writer, revision, designs, X, varied, paths, chunk_dir, baseline, table_file) -> GridResult:
     """:func:`_run_grid` from the resumed chunks on: evaluation, assembly and saving."""
     n, n_chunks, n_workers = len(designs), len(paths), _check_n_jobs(n_jobs)
+    starts = chunk_starts(n, chunk_size).tolist()
     csv_table = table_file is None  # a binary table has its file from the start (_run_grid)
     assembler = TableAssembler(n, table_file)
     todo = []
@@ -658,12 +674,12 @@ def _evaluate_and_save(problem, out_dir, method, levels, n_jobs, client, chunk_s
         part = _read_chunk(path) if path.exists() else None
         if part is not None:
             try:
-                assembler.add(i * chunk_size, part)
+                assembler.add(starts[i], part)
             except ParameterError as exc:
                 raise ChunkMismatchError(f"{path} does not fit this grid ({exc}); "
                                          "pass restart=True to recompute the chunks") from exc
         else:
-            lo, hi = i * chunk_size, (i + 1) * chunk_size
+            lo, hi = starts[i], starts[i + 1]
             todo.append((i, lo, X[lo:hi], None if varied is None else varied[lo:hi]))
     skipped = n_chunks - len(todo)
     bar = tqdm(total=n_chunks, initial=skipped, unit="chunk", desc=f"grid ({method}, {n} designs)",
@@ -673,9 +689,9 @@ def _evaluate_and_save(problem, out_dir, method, levels, n_jobs, client, chunk_s
 
     def on_done(i, data):
         nonlocal written_by_workers, placed_by_workers
-        lo = i * chunk_size
+        lo = starts[i]
         if isinstance(data, dict):  # a worker on this host wrote the file and the chunk's table rows
-            assembler.add(lo, data, rows=min(chunk_size, n - lo))
+            assembler.add(lo, data, rows=starts[i + 1] - lo)
             written_by_workers += 1
             placed_by_workers += 1
         else:
@@ -904,7 +920,7 @@ class GridResult:
         # These files are derived from the table, which (like the chunk files) is written
         # atomically but not fsynced: an fsync of theirs would only wait for the table's pages
         # to reach the disk (truckride.runlock.write_bytes_atomic).
-        write_text_atomic(out / "non_dominated.csv", self._non_dominated_csv(), fsync=False)
+        write_text_atomic(out / "non_dominated.csv", csv_text(self.non_dominated), fsync=False)
         write_text_atomic(out / "best.toml", self.best_toml(), fsync=False)
         write_json(out / "best.json", {
             "design_index": int(self.best_row["design"]), "feasible": self.best.feasible,
@@ -915,22 +931,6 @@ class GridResult:
             if job is not None:
                 job.result()  # re-raises the thread's error, if any
         return out
-
-    def _non_dominated_csv(self) -> str:
-        """``non_dominated.csv``'s text (:func:`csv_text`). After a run on local workers they
-        format it in parts, at least :data:`ROWS_PER_TEXT_PART` rows each: a float's shortest
-        repr costs about 1 us, so the few hundred rows of a front (240 floats each) take tens of
-        milliseconds, which the idle workers share."""
-        front = self.non_dominated
-        parts = min(self.workers, len(front) // ROWS_PER_TEXT_PART)
-        if self.backend != "loky" or parts < 2:
-            return csv_text(front)
-        bounds = np.linspace(0, len(front), parts + 1).astype(int)
-        with joblib.parallel_config(backend="loky", n_jobs=self.n_jobs, **_loky_options()):
-            texts = joblib.Parallel(batch_size=1)(
-                joblib.delayed(csv_text)(front.iloc[lo:hi], header=k == 0)
-                for k, (lo, hi) in enumerate(zip(bounds[:-1], bounds[1:])))
-        return "".join(texts)
 
     def _save_provenance(self, out: Path, config: dict, revision: Future | None) -> None:
         write_provenance(out, config, self.wall_time_s, git=None if revision is None else revision.result(), fsync=False,

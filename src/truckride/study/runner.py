@@ -24,7 +24,6 @@ from __future__ import annotations
 import copy
 import hashlib
 import json
-import math
 import os
 import shutil
 import time
@@ -887,10 +886,10 @@ def estimate(p: dict, rates: dict) -> dict:
     :data:`FAR_END_LINE_SEARCH` single designs each. The robust, exposure
     and sensitivity stages are not estimated (``plan()["uq_stages"]`` names them).
     """
-    from truckride.search.grid import default_chunk_size, saved_table_format
+    from truckride.search.grid import chunk_starts, default_chunk_size, saved_table_format
     g, n, par = p["grid"], p["nlp"], p["pareto"]
     n_grid = p["grid_designs"]
-    n_chunks = math.ceil(n_grid / default_chunk_size(n_grid, p["scenarios"])) if n_grid else 0
+    n_chunks = len(chunk_starts(n_grid, default_chunk_size(n_grid, p["scenarios"]))) - 1 if n_grid else 0
     grid_s = (n_chunks * rates["s_per_batch"] + n_grid * rates["s_per_design"]) / _workers(g["n_jobs"])
     it, solve = rates["s_per_iteration"] or 0.0, rates["s_per_solve"]
     nlp_s = p["nlp_starts"] * (solve + min(n["max_iter"], TYPICAL_IPOPT_ITERATIONS) * it) / _workers(

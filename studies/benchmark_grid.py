@@ -361,6 +361,12 @@ def main(argv=None) -> int:
         _shutdown_workers()
         row, _ = _run(problem, levels, 2, tmp / "cold", "cold-start")
         rows.append(row)
+        if args.dask:
+            # Before the large runs: measured after them, with the page cache full of their
+            # files, a chunk took 1,600 faults before settling and 1,200 after, against 2,500
+            # and 0 on a machine at rest, so the counts there say more about the kernel.
+            chunk = grid_designs(problem, levels=levels)[problem.names].to_numpy(dtype=float)[:int(row["chunk_size"])]
+            heap = {"designs": len(chunk), **_heap_effect(problem, chunk)}
         configs = [(1, False, "npz"), (2, False, "npz")] + ([(2, True, "npz")] if args.dask else []) \
             + [(2, False, "csv")]
         for rep in range(repeats):
@@ -390,8 +396,6 @@ def main(argv=None) -> int:
                 shutil.rmtree(out)
                 rows.append(row)
         if args.dask:
-            chunk = grid_designs(problem, levels=levels)[problem.names].to_numpy(dtype=float)[:int(rows[0]["chunk_size"])]
-            heap = {"designs": len(chunk), **_heap_effect(problem, chunk)}
             large = _on_fresh_cluster(problem, lambda client: _large_run(problem, client, tmp / "large", large_levels))
     identical = all(tables[1].equals(t) for t in tables.values())
 

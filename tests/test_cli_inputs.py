@@ -184,7 +184,7 @@ def test_estimate_adds_each_chunk_and_solve_fixed_cost():
     min(max_iter, TYPICAL_IPOPT_ITERATIONS) iterations."""
     import math
 
-    from truckride.search.grid import default_chunk_size
+    from truckride.search.grid import TAIL_MIN_CHUNK, default_chunk_size
     from truckride.study.runner import TYPICAL_IPOPT_ITERATIONS, estimate
     from truckride.study.runner import FAR_END_LINE_SEARCH, REPORT_S
     rates = {"s_per_design": 3e-4, "s_per_batch": 0.02, "npz_bytes_per_design": 2000.0,
@@ -199,7 +199,10 @@ def test_estimate_adds_each_chunk_and_solve_fixed_cost():
     assert est["acceptance_s"] == pytest.approx((200.0 + 2 * 500.0) * 0.05 + 2 * est["nlp_s"], rel=1e-12)
     assert est["total_s"] == pytest.approx(est["grid_s"] + est["nlp_s"] + est["pareto_s"] + est["acceptance_s"]
                                            + est["verification_s"] + REPORT_S, rel=1e-12)
-    chunks = math.ceil(531441 / default_chunk_size(531441, 4))
+    # Equal chunks, the last two chunks' designs in four (grid.chunk_starts).
+    size = default_chunk_size(531441, 4)
+    assert size >= TAIL_MIN_CHUNK
+    chunks = math.ceil(531441 / size) + 2
     assert est["grid_s"] == pytest.approx(chunks * 0.02 + 531441 * 3e-4, rel=1e-12)
     assert est["nlp_s"] == pytest.approx(4 * (0.1 + TYPICAL_IPOPT_ITERATIONS * 0.01), rel=1e-12)
     # Sweeps as IPOPT solves; far ends as SLSQP iterations of a 13-design Jacobian batch and

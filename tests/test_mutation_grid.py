@@ -138,37 +138,44 @@ def test_chunk_paths_and_atomic_write(tmp_path):
 def test_prepare_chunk_dir_cases(tmp_path):
     """Guards the chunk folder's checks: a fresh folder gets the manifest; the same manifest
     resumes and keeps the chunks; a changed key, an unreadable manifest, chunks without a
-    manifest are refused, naming what is wrong; leftover .tmp files go; restart clears."""
+    manifest are refused, naming what is wrong; leftover .tmp files go; restart clears (the
+    files moved aside at once, deleted by the writer thread)."""
+    from concurrent.futures import ThreadPoolExecutor
     d = tmp_path / "chunks"
     man = {"a": 1, "b": [1, 2]}
-    G._prepare_chunk_dir(d, man, restart=False)
+    writer = ThreadPoolExecutor(max_workers=1)
+    G._prepare_chunk_dir(d, man, restart=False, writer=writer)
     assert json.loads((d / "manifest.json").read_text()) == man
     (d / "chunk-000000.csv").write_text("x\n")
     (d / "chunk-000001.csv.tmp").write_text("half")
-    G._prepare_chunk_dir(d, man, restart=False)
+    G._prepare_chunk_dir(d, man, restart=False, writer=writer)
     assert sorted(p.name for p in d.iterdir()) == ["chunk-000000.csv", "manifest.json"]
     with pytest.raises(G.ChunkMismatchError, match=r"different study \(b changed\)"):
-        G._prepare_chunk_dir(d, {"a": 1, "b": [1, 3]}, restart=False)
+        G._prepare_chunk_dir(d, {"a": 1, "b": [1, 3]}, restart=False, writer=writer)
     with pytest.raises(G.ChunkMismatchError, match=r"\(a, c changed\)"):
-        G._prepare_chunk_dir(d, {"a": 2, "b": [1, 2], "c": 0}, restart=False)
+        G._prepare_chunk_dir(d, {"a": 2, "b": [1, 2], "c": 0}, restart=False, writer=writer)
     (d / "manifest.json").write_text("[1, 2]")          # valid JSON, not a manifest
     with pytest.raises(G.ChunkMismatchError, match="a, b changed"):
-        G._prepare_chunk_dir(d, man, restart=False)
+        G._prepare_chunk_dir(d, man, restart=False, writer=writer)
     (d / "manifest.json").write_text('{"a": 1, "b"')
     with pytest.raises(G.ChunkMismatchError, match="not a readable manifest"):
-        G._prepare_chunk_dir(d, man, restart=False)
+        G._prepare_chunk_dir(d, man, restart=False, writer=writer)
     (d / "manifest.json").unlink()
     with pytest.raises(G.ChunkMismatchError, match="no manifest.json"):
-        G._prepare_chunk_dir(d, man, restart=False)
+        G._prepare_chunk_dir(d, man, restart=False, writer=writer)
     (d / "chunk-000002.csv.tmp").write_text("half")
-    G._prepare_chunk_dir(d, {"new": True}, restart=True)
+    G._prepare_chunk_dir(d, {"new": True}, restart=True, writer=writer)
     assert [p.name for p in d.iterdir()] == ["manifest.json"]
+    writer.shutdown(wait=True)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["chunks"]      # the discarded files are gone
+    writer = ThreadPoolExecutor(max_workers=1)
     assert json.loads((d / "manifest.json").read_text()) == {"new": True}
     # Only .tmp files and no manifest: nothing to check, the folder is taken.
     (d / "manifest.json").unlink()
     (d / "chunk-000003.csv.tmp").write_text("half")
-    G._prepare_chunk_dir(d, man, restart=False)
+    G._prepare_chunk_dir(d, man, restart=False, writer=writer)
     assert [p.name for p in d.iterdir()] == ["manifest.json"]
+    writer.shutdown(wait=True)
 
 
 def test_design_limit_is_inclusive(problem, monkeypatch):

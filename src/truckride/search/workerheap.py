@@ -8,7 +8,7 @@ its dynamic mmap threshold (mallopt(3), M_MMAP_THRESHOLD: "Dynamic adjustment of
 threshold is disabled if any of the M_TRIM_THRESHOLD, M_TOP_PAD, M_MMAP_THRESHOLD, or
 M_MMAP_MAX parameters is set"). Every array above 128 KiB is then mapped anew for each use
 and zero-filled page by page: one evaluation of a 977-design chunk of the default problem
-takes about 2,450 page faults (10 MB), and 15-27 % longer (docs/cluster.md).
+takes about 2,450 page faults (10 MB), and up to 27 % longer (docs/cluster.md).
 
 :func:`settle_heap_thresholds` sets what glibc's dynamic rule would have reached by itself for
 such arrays (same man page): the mmap threshold at its upper limit DEFAULT_MMAP_THRESHOLD_MAX

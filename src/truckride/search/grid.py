@@ -386,10 +386,10 @@ def _discard_in_background(out_dir: Path, paths: list[Path], writer: ThreadPoolE
     """Move ``paths`` (the earlier run's chunks and table) into a hidden folder of ``out_dir`` and
     delete it, and any such folder a killed run left, in ``writer``'s thread.
 
-    A rename costs no more on a large file than on a small one, where deleting 2 GB of chunk
-    files and replacing a 2 GB table took seconds at the start and the end of a restarted
-    10^6-design grid (``results/benchmarks/grid.md``). ``run_grid`` returns only once the
-    thread is done, so the folder is gone by then."""
+    A rename costs no more on a large file than on a small one, where deleting the files in
+    line took 22 ms at the start of a restarted 15,625-design grid (a run of 0.6 s on two
+    workers) and seconds for the 2 GB of chunks and table of a 10^6-design one. ``run_grid``
+    returns only once the thread is done, so the folder is gone by then."""
     leftovers = sorted(out_dir.glob(DISCARDED_PREFIX + "*"))
     if paths:
         trash = out_dir / f"{DISCARDED_PREFIX}{secrets.token_hex(6)}"
@@ -514,46 +514,43 @@ def _execute_on_dask(client, shared: SharedProblem, todo: list, on_done, csv_row
     The problem is scattered once to every worker. Chunks are submitted as the earlier ones
     end, :data:`DASK_TASKS_PER_THREAD` per worker thread of the cluster as it is then (a
     cluster that grows gets more). joblib's dask backend did the same, with two costs per
-    chunk measured on a LocalCluster (results/benchmarks/grid.md): it scatters every argument
-    above 1 kB (a chunk's designs) as data of its own before the task (joblib/_dask.py,
-    ``_to_func_args``), and it polls for results every 10 ms."""
+    chunk on a LocalCluster (docs/cluster.md): it scatters every argument above 1 kB (a
+    chunk's designs) as data of its own before the task (joblib/_dask.py, ``_to_func_args``),
+    and it polls for results every 10 ms."""
     import distributed
     problem_future = client.scatter(shared, broadcast=True, hash=False)
+    index = {start: i for i, start, _, _ in todo}
     pending = iter(todo)
     running = distributed.as_completed()
-    threads = {"n": 1, "asked": -math.inf}
+    threads, asked = 1, -math.inf
 
     def submit_more():
+        nonlocal threads, asked
         # The cluster's size is asked for at most once a second: each asking is a round trip
         # to the scheduler, which on a LocalCluster shares the cores with the workers.
-        if time.monotonic() - threads["asked"] > 1.0:
-            threads["n"], threads["asked"] = max(1, sum(client.nthreads().values())), time.monotonic()
-        while running.count() < DASK_TASKS_PER_THREAD * threads["n"]:
+        if time.monotonic() - asked > 1.0:
+            threads, asked = max(1, sum(client.nthreads().values())), time.monotonic()
+        while running.count() < DASK_TASKS_PER_THREAD * threads:
             chunk = next(pending, None)
             if chunk is None:
                 return
             i, start, X, varied = chunk
             path = None if paths is None else str(paths[i])
-            running.add(client.submit(_dask_chunk, problem_future, i, start, X, varied, csv_rows, path, disk_token,
+            running.add(client.submit(chunk_bytes, problem_future, start, X, varied, csv_rows, path, disk_token,
                                       table, key=f"truckride-chunk-{i}-{disk_token or secrets.token_hex(8)}",
                                       pure=False))
 
     try:
         submit_more()
         for future in running:
-            i, (_, data) = future.result()
+            start, data = future.result()
             future.release()
-            on_done(i, data)
+            on_done(index[start], data)
             submit_more()
     finally:
         # An error, or an interrupt: the cluster stops the chunks not yet done.
         client.cancel(list(running.futures), force=True)
         client.cancel(problem_future, force=True)
-
-
-def _dask_chunk(shared, i, *args):
-    """:func:`chunk_bytes` on a dask worker, returned with the chunk's index."""
-    return i, chunk_bytes(shared, *args)
 
 
 def run_grid(problem: DesignProblem, out_dir, method: str = "full", levels=None, base=None,

@@ -11,7 +11,9 @@ rate with two.
 the alternation (target: within 15 % of loky's two-worker rate, and the same table bit for
 bit as loky with one and two workers), then runs the 10^6-design grid (the six variables at
 10 levels) on it and projects, from the measured rate per core, the time of the 12-variable
-5-level grid (5^12 = 2.4e8 designs) on 64 cores. ``docs/cluster.md`` explains cluster runs.
+5-level grid (5^12 = 2.4e8 designs) on 64 cores. It also times one chunk on a fresh worker
+before and after its heap thresholds are settled (truckride.search.workerheap).
+``docs/cluster.md`` explains cluster runs.
 
 BLAS is limited to one thread (set before NumPy loads) so that one worker is one core.
 Other processes on the machine depress the numbers: every run records the load average

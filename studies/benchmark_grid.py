@@ -44,6 +44,7 @@ import platform  # noqa: E402
 import shutil  # noqa: E402
 import sys  # noqa: E402
 import tempfile  # noqa: E402
+import threading  # noqa: E402
 import time  # noqa: E402
 from pathlib import Path  # noqa: E402
 
@@ -98,17 +99,74 @@ def _cpu_snapshot() -> tuple[int, int]:
     return busy, mine
 
 
+def _thread_ticks(pid: int) -> dict[int, int]:
+    """tid -> user + system CPU ticks of each live thread of ``pid`` (Linux /proc)."""
+    out = {}
+    try:
+        tids = os.listdir(f"/proc/{pid}/task")
+    except OSError:
+        return out
+    for tid in tids:
+        try:
+            with open(f"/proc/{pid}/task/{tid}/stat") as f:
+                fields = f.read().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        out[int(tid)] = int(fields[11]) + int(fields[12])
+    return out
+
+
+def _process_ticks() -> dict[int, tuple[int, dict[int, int]]]:
+    """pid -> (ticks of the process, ticks by thread) for this process and its descendants."""
+    stats = _proc_stats()
+    pids, frontier = {os.getpid()}, {os.getpid()}
+    while frontier:
+        frontier = {p for p, (ppid, _) in stats.items() if ppid in frontier}
+        pids |= frontier
+    return {p: (stats[p][1], _thread_ticks(p)) for p in pids if p in stats}
+
+
+def _cpu_split(before, after) -> dict[str, float]:
+    """CPU seconds of a run by role, from two :func:`_process_ticks`.
+
+    In this process: its main thread (``run_grid`` itself), the dask event loop ("IO loop":
+    client, scheduler and nannies of a LocalCluster), and its other threads (joblib's result
+    threads, the file writer). In each worker: its busiest thread (the chunks' evaluation) and
+    the rest (dask's worker event loop, loky's queue threads). Processes that began or ended
+    during the run (git) count in no role."""
+    hz = os.sysconf("SC_CLK_TCK")
+    me = os.getpid()
+    names = {t.native_id: t.name for t in threading.enumerate()}
+    split = dict.fromkeys(("main_thread", "main_event_loop", "main_other", "workers_compute", "workers_other"), 0.0)
+    for pid, (total1, threads1) in after.items():
+        if pid not in before:
+            continue
+        total0, threads0 = before[pid]
+        delta = {t: (v - threads0.get(t, 0)) / hz for t, v in threads1.items()}
+        total = (total1 - total0) / hz
+        if pid == me:
+            split["main_thread"] += delta.get(me, 0.0)
+            loop = sum(v for t, v in delta.items() if names.get(t) == "IO loop")
+            split["main_event_loop"] += loop
+            split["main_other"] += max(0.0, total - delta.get(me, 0.0) - loop)
+        elif delta:
+            busiest = max(delta.values())
+            split["workers_compute"] += busiest
+            split["workers_other"] += max(0.0, total - busiest)
+    return split
+
+
 def _run(problem, levels, n_jobs, out, label, client=None, table_format="npz"):
     # Each run starts with the earlier runs' files on disk, so that the kernel does not write
     # them back during this one (its flusher threads would take cores from this run's workers).
     os.sync()
     load0 = os.getloadavg()
-    cpu0 = _cpu_snapshot()
+    cpu0, ticks0 = _cpu_snapshot(), _process_ticks()
     t0 = time.perf_counter()
     res = run_grid(problem, out, levels=levels, n_jobs=n_jobs, client=client, progress=False, restart=True,
                    table_format=table_format)
     wall = time.perf_counter() - t0
-    cpu1 = _cpu_snapshot()
+    cpu1, ticks1 = _cpu_snapshot(), _process_ticks()
     load1 = os.getloadavg()
     hz = os.sysconf("SC_CLK_TCK")
     # CPU seconds of this run's processes, and cores kept busy by everything else meanwhile.
@@ -123,6 +181,7 @@ def _run(problem, levels, n_jobs, out, label, client=None, table_format="npz"):
            "rate": work / wall, "rate_evaluate": work / res.timings["evaluate_s"],
            "rate_per_cpu_s": work / cpu_s if cpu_s > 0 else float("nan"),
            "other_cores_busy": others, "load1_before": load0[0], "load1_after": load1[0],
+           **{f"cpu_{k}_s": v for k, v in _cpu_split(ticks0, ticks1).items()},
            **{f"{k}": v for k, v in res.timings.items()}}
     print(f"{label:>10} {res.backend} x{res.workers} ({table_format}): {row['rate']:8.0f} designs x scenarios/s "
           f"(evaluation phase {row['rate_evaluate']:.0f}/s, {row['rate_per_cpu_s']:.0f} per CPU second); "
@@ -168,17 +227,18 @@ def _compute_ceiling(problem, levels: int, chunk_size: int, repeats: int) -> pd.
 
 
 class _cluster:
-    """A 2-worker dask LocalCluster and its Client (or None when not asked for)."""
+    """A dask LocalCluster of ``workers`` single-threaded processes and its Client (or None when
+    not asked for)."""
 
-    def __init__(self, wanted: bool):
-        self.wanted = wanted
+    def __init__(self, wanted: bool, workers: int = 2):
+        self.wanted, self.workers = wanted, workers
         self.cluster = self.client = None
 
     def __enter__(self):
         if not self.wanted:
             return None
         import distributed
-        self.cluster = distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+        self.cluster = distributed.LocalCluster(n_workers=self.workers, threads_per_worker=1, processes=True,
                                                 dashboard_address=None)
         self.client = distributed.Client(self.cluster)
         return self.client
@@ -189,11 +249,11 @@ class _cluster:
             self.cluster.close()
 
 
-def _on_fresh_cluster(problem, run):
+def _on_fresh_cluster(problem, run, workers: int = 2):
     """``run(client)`` on a LocalCluster started for it and warmed up on a small grid (imports
     and kernels loaded in its workers), then closed: an idle cluster beside the loky runs keeps
     waking its five processes, which takes time from two loky workers but not from one."""
-    with _cluster(True) as client, tempfile.TemporaryDirectory(prefix="benchmark_grid-warm-") as warm:
+    with _cluster(True, workers) as client, tempfile.TemporaryDirectory(prefix="benchmark_grid-warm-") as warm:
         run_grid(problem, warm, levels=3, client=client, progress=False, restart=True)
         return run(client)
 
@@ -244,8 +304,9 @@ def _large_run(problem, client, out, levels: int) -> dict:
     return row
 
 
-def _dask_lines(warm, best, large, study_size, heap) -> list[str]:
-    dask = warm[warm["backend"] == "dask"]
+def _dask_lines(warm, best, large, study_size, heap, larger, larger_dask) -> list[str]:
+    dask = warm[(warm["backend"] == "dask") & (warm["n_jobs"] == 2)]
+    dask_one = warm[(warm["backend"] == "dask") & (warm["n_jobs"] == 1)]
     out = ["", "## dask.distributed", ""]
     if heap is not None:
         out.append(f"- A dask worker's heap: one chunk ({heap['designs']} designs) evaluated in "
@@ -261,6 +322,19 @@ def _dask_lines(warm, best, large, study_size, heap) -> list[str]:
                    f"{'met' if ratio >= TARGET_DASK else 'NOT met'}). The workers wrote "
                    f"{int(dask['chunks_written_by_workers'].sum())} of {int(dask['chunks'].sum())} chunk files "
                    "themselves (they see this process's disk, docs/cluster.md); loky's workers write theirs too.")
+    if len(dask_one):
+        ratio_one = dask_one["rate"].max() / best[1]
+        out.append(f"- A LocalCluster of one worker, against this process alone: {dask_one['rate'].max():.0f} "
+                   f"designs x scenarios / s at best, {ratio_one:.2f} of its rate. The scheduler, the client "
+                   "and the nannies then have the second core to themselves, as on a cluster, where they do not "
+                   "share the workers' cores; the two-worker cluster's shortfall above is the share of the two "
+                   "cores they take (CPU by role, below).")
+    if len(larger_dask):
+        ratio = larger_dask["rate"].max() / larger.loc[larger["n_jobs"] == 2, "rate"].max()
+        out.append(f"- On the larger grid ({int(larger_dask['designs'].iloc[0]):,} designs, a run of about "
+                   f"{larger_dask['wall_s'].min():.1f} s): {larger_dask['rate'].max():.0f} designs x scenarios / s "
+                   f"at best, {ratio:.2f} of loky's two-worker rate (target >= {TARGET_DASK}: "
+                   f"{'met' if ratio >= TARGET_DASK else 'NOT met'}).")
     if large is not None:
         loky_large = study_size.loc[study_size["n_jobs"] == 2, "rate"].max()
         out.append(f"- On the study-sized grid (above): {large['rate'] / loky_large:.2f} of loky's two-worker rate "
@@ -283,6 +357,41 @@ def _dask_lines(warm, best, large, study_size, heap) -> list[str]:
             f"on {PROJECTED_CORES} cores at this per-core rate: {hours:.2f} h ({hours * 60:.0f} min), in sub-grids of "
             "at most 5e6 designs (see docs/cluster.md).",
         ]
+    return out
+
+
+CPU_ROLES = (("main_thread", "run_grid (main thread)"), ("main_event_loop", "dask event loop (main process)"),
+             ("main_other", "other main-process threads"), ("workers_compute", "workers: evaluation"),
+             ("workers_other", "workers: other threads"))
+
+
+def _cpu_split_lines(warm: pd.DataFrame) -> list[str]:
+    """Median CPU seconds per run by role (:func:`_cpu_split`) for each backend on the first grid."""
+    runs = warm[warm["table"] == "npz"]
+    groups = [(f"{b} x{n}", g) for (b, n), g in runs.groupby(["backend", "n_jobs"], sort=False)]
+    out = ["", "## Where the CPU goes", "",
+           "CPU seconds per run of the first grid by role (median of the repeats; a worker's busiest thread is "
+           "taken as its evaluation). On two cores every CPU second beside the workers' evaluation is taken "
+           "from them.", "",
+           "| role | " + " | ".join(name for name, _ in groups) + " |",
+           "|---|" + "---:|" * len(groups)]
+    med = {name: g[[f"cpu_{k}_s" for k, _ in CPU_ROLES] + ["wall_s"]].median() for name, g in groups}
+    for key, label in CPU_ROLES:
+        out.append(f"| {label} | " + " | ".join(f"{med[name][f'cpu_{key}_s']:.3f}" for name, _ in groups) + " |")
+    out.append("| **all** | " + " | ".join(
+        f"{sum(med[name][f'cpu_{k}_s'] for k, _ in CPU_ROLES):.3f}" for name, _ in groups) + " |")
+    out.append("| wall (s) | " + " | ".join(f"{med[name]['wall_s']:.3f}" for name, _ in groups) + " |")
+    if "dask x2" in med and "loky x2" in med:
+        def machinery(name):
+            m = med[name]
+            return m["cpu_main_event_loop_s"] + m["cpu_main_other_s"] + m["cpu_workers_other_s"]
+        d, lk = med["dask x2"], med["loky x2"]
+        out += ["", f"- dask's machinery (its event loops in this process and in the workers, and this process's "
+                f"other threads) took {machinery('dask x2'):.3f} CPU s per run against loky's "
+                f"{machinery('loky x2'):.3f}; the workers' evaluation {d['cpu_workers_compute_s']:.3f} against "
+                f"{lk['cpu_workers_compute_s']:.3f}. On a LocalCluster the scheduler, the client and the nannies "
+                "run in this process's event loop, on the workers' two cores; on a cluster they have cores of "
+                "their own (docs/cluster.md)."]
     return out
 
 
@@ -369,22 +478,27 @@ def main(argv=None) -> int:
             # and 0 on a machine at rest, so the counts there say more about the kernel.
             chunk = grid_designs(problem, levels=levels)[problem.names].to_numpy(dtype=float)[:int(row["chunk_size"])]
             heap = {"designs": len(chunk), **_heap_effect(problem, chunk)}
-        configs = [(1, False, "npz"), (2, False, "npz")] + ([(2, True, "npz")] if args.dask else []) \
-            + [(2, False, "csv")]
+        # dask on one worker: the scheduler then has a core of its own, as on a cluster.
+        configs = [(1, False, "npz"), (2, False, "npz")] + ([(2, True, "npz"), (1, True, "npz")] if args.dask
+                                                            else []) + [(2, False, "csv")]
         for rep in range(repeats):
             for n_jobs, on_dask, fmt in configs:
-                key = "dask" if on_dask else n_jobs if fmt == "npz" else "2 (table.csv)"
-                args_run = (problem, levels, n_jobs, tmp / f"{key}-{rep}", f"repeat {rep + 1}")
-                row, table = _on_fresh_cluster(problem, lambda client: _run(*args_run, client, fmt)) if on_dask \
-                    else _run(*args_run, None, fmt)
+                key = f"dask x{n_jobs}" if on_dask else n_jobs if fmt == "npz" else "2 (table.csv)"
+                args_run = (problem, levels, n_jobs, tmp / f"{key}-{rep}".replace(" ", "-"), f"repeat {rep + 1}")
+                row, table = _on_fresh_cluster(problem, lambda client: _run(*args_run, client, fmt), n_jobs) \
+                    if on_dask else _run(*args_run, None, fmt)
                 rows.append(row)
                 tables.setdefault(key, table)
         ceiling = _compute_ceiling(problem, levels, int(rows[0]["chunk_size"]), repeats)
         # Fixed costs (set-up, assembly, saving: ~0.1 s) weigh on the 1 s grid above; the same
         # six variables at one more level (46,656 designs) show the scaling of a study-size grid.
+        # On dask too: how its share of a run's fixed costs falls with the grid's size.
         for rep in range(repeats):
-            for n_jobs in (1, 2):
-                row, _ = _run(problem, levels + 1, n_jobs, tmp / f"larger-{n_jobs}-{rep}", f"larger {rep + 1}")
+            for n_jobs, on_dask in [(1, False), (2, False)] + ([(2, True)] if args.dask else []):
+                args_run = (problem, levels + 1, n_jobs, tmp / f"larger-{n_jobs}{'-dask' * on_dask}-{rep}",
+                            f"larger {rep + 1}")
+                row, _ = _on_fresh_cluster(problem, lambda client: _run(*args_run, client)) if on_dask \
+                    else _run(*args_run)
                 rows.append(row)
         # The size of grid a study runs (10^6 designs): fixed costs are about 3 % of it.
         large_levels = args.large_levels or (4 if args.quick else 10)
@@ -402,7 +516,8 @@ def main(argv=None) -> int:
     identical = all(tables[1].equals(t) for t in tables.values())
 
     df = pd.DataFrame(rows)
-    larger = df[df["run"].str.startswith("larger")]
+    larger_all = df[df["run"].str.startswith("larger")]
+    larger, larger_dask = larger_all[larger_all["backend"] != "dask"], larger_all[larger_all["backend"] == "dask"]
     study_size = df[df["run"].str.startswith("study size")]
     df = df[~df["run"].str.startswith(("larger", "study size"))]
     warm = df[df["run"] != "cold-start"]
@@ -426,7 +541,7 @@ def main(argv=None) -> int:
     room = (f"at most {allowed:.3f} s" if allowed > 0 else "no room at all: the ceiling is below the target")
 
     args.out.mkdir(parents=True, exist_ok=True)
-    pd.concat([df, larger, study_size]).to_csv(args.out / "grid.csv", index=False, float_format="%.6g")
+    pd.concat([df, larger_all, study_size]).to_csv(args.out / "grid.csv", index=False, float_format="%.6g")
     by_size = [(int(cold["designs"]), speedup), (int(larger.iloc[0]["designs"]), _pair_speedup(larger)),
                (int(study_size.iloc[0]["designs"]), _pair_speedup(study_size))]
     ok = lambda flag: "met" if flag else "NOT met"  # noqa: E731
@@ -483,7 +598,8 @@ def main(argv=None) -> int:
         f"- Worker start-up (first two-worker run minus the fastest warm one): {startup:.1f} s; "
         "loky keeps the workers for later runs.",
         f"- Tables of {', '.join(map(str, tables))} identical bit for bit: {'yes' if identical else 'NO'} "
-        "(1, 2: loky workers" + ("; dask: the LocalCluster)." if "dask" in tables else ")."),
+        "(1: this process; 2: two loky workers" + ("; dask x2, dask x1: LocalClusters of two and one workers)."
+                                                  if "dask x2" in tables else ")."),
         f"- Machine load: other processes kept {warm['other_cores_busy'].min():.2f} to "
         f"{warm['other_cores_busy'].max():.2f} of the {os.cpu_count()} cores busy during the runs "
         "(from /proc/stat less this run's own CPU time); 1-minute load average "
@@ -501,7 +617,8 @@ def main(argv=None) -> int:
     lines += _pair_lines("A study-sized grid", f"The same six variables at {large_levels} levels, the size of "
                          "grid a study runs (docs/cluster.md):", study_size)
     if args.dask:
-        lines += _dask_lines(warm, best, large, study_size, heap)
+        lines += _dask_lines(warm, best, large, study_size, heap, larger, larger_dask)
+    lines += _cpu_split_lines(warm)
     (args.out / "grid.md").write_text("\n".join(lines) + "\n")
     write_json(args.out / "grid.provenance.json", provenance({"benchmark": "grid", "argv": argv}))
     print("\n".join(lines))

@@ -48,6 +48,7 @@ import threading  # noqa: E402
 import time  # noqa: E402
 from pathlib import Path  # noqa: E402
 
+import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 
 from truckride.problem.design import DEFAULT_SCENARIOS, DesignProblem, default_variables  # noqa: E402
@@ -283,6 +284,40 @@ def _heap_effect(problem, X) -> dict:
         return client.submit(measure, pure=False).result()
 
 
+def _noop_chunk(start, X):
+    """A task shaped like a chunk (its designs in, a small array out) that evaluates nothing."""
+    return start, {"design": np.arange(start, start + len(X))}
+
+
+def _dask_task_cost(X, tasks: int = 200) -> dict:
+    """dask's own CPU per task on a fresh two-worker LocalCluster: ``tasks`` no-op tasks that
+    carry a chunk's designs ``X``, kept in flight and gathered as ``run_grid`` keeps its chunks
+    (``DASK_TASKS_PER_THREAD`` per worker thread); CPU seconds by role (:func:`_cpu_split`),
+    per task, and the wall time per task."""
+    import distributed
+    from truckride.search.grid import DASK_TASKS_PER_THREAD
+
+    def run(client, n):
+        running, pending = distributed.as_completed(), iter(range(n))
+
+        def submit_more():
+            while running.count() < DASK_TASKS_PER_THREAD * 2 and (i := next(pending, None)) is not None:
+                running.add(client.submit(_noop_chunk, i, X, pure=False))
+        submit_more()
+        for future in running:
+            future.result()
+            future.release()
+            submit_more()
+
+    with _cluster(True) as client:
+        run(client, 20)  # connections and imports
+        before, t0 = _process_ticks(), time.perf_counter()
+        run(client, tasks)
+        wall, after = time.perf_counter() - t0, _process_ticks()
+        split = _cpu_split(before, after)  # while the event loop's thread is alive, to name it
+    return {"tasks": tasks, "wall_ms": wall / tasks * 1e3, **{k: v / tasks * 1e3 for k, v in split.items()}}
+
+
 def _worker_rss_mb(client) -> dict:
     def peak():
         # VmHWM, not getrusage's ru_maxrss: Linux keeps ru_maxrss across exec, so a worker
@@ -304,7 +339,7 @@ def _large_run(problem, client, out, levels: int) -> dict:
     return row
 
 
-def _dask_lines(warm, best, large, study_size, heap, larger, larger_dask) -> list[str]:
+def _dask_lines(warm, best, large, study_size, heap, larger, larger_dask, task_cost) -> list[str]:
     dask = warm[(warm["backend"] == "dask") & (warm["n_jobs"] == 2)]
     dask_one = warm[(warm["backend"] == "dask") & (warm["n_jobs"] == 1)]
     out = ["", "## dask.distributed", ""]
@@ -322,6 +357,16 @@ def _dask_lines(warm, best, large, study_size, heap, larger, larger_dask) -> lis
                    f"{'met' if ratio >= TARGET_DASK else 'NOT met'}). The workers wrote "
                    f"{int(dask['chunks_written_by_workers'].sum())} of {int(dask['chunks'].sum())} chunk files "
                    "themselves (they see this process's disk, docs/cluster.md); loky's workers write theirs too.")
+    if task_cost is not None and len(dask):
+        per_task = sum(v for k, v in task_cost.items() if k.startswith(("main_", "workers_")))
+        chunks = dask["chunks"].median()
+        out.append(f"- dask's own cost per task here: {per_task:.1f} ms of CPU ({task_cost['main_event_loop']:.1f} ms "
+                   f"in this process's event loop, {task_cost['main_thread']:.1f} ms in its main thread, "
+                   f"{task_cost['workers_compute'] + task_cost['workers_other']:.1f} ms in the workers), "
+                   f"{task_cost['wall_ms']:.1f} ms of wall time, measured on {task_cost['tasks']} tasks that carry "
+                   f"a chunk's designs and evaluate nothing, in flight and gathered as `run_grid` keeps its "
+                   f"chunks. The first grid's {chunks:.0f} chunks so cost about {chunks * per_task / 1e3:.2f} CPU s, "
+                   "on the two cores the workers need.")
     if len(dask_one):
         ratio_one = dask_one["rate"].max() / best[1]
         out.append(f"- A LocalCluster of one worker, against this process alone: {dask_one['rate'].max():.0f} "
@@ -465,7 +510,7 @@ def main(argv=None) -> int:
     problem = DesignProblem(variables=default_variables(Vehicle.reference(), VARIABLES),
                             scenarios=list(DEFAULT_SCENARIOS), rate_laws="linear")
 
-    rows, tables, large, heap = [], {}, None, None
+    rows, tables, large, heap, task_cost = [], {}, None, None, None
     with tempfile.TemporaryDirectory(prefix="benchmark_grid-") as tmp:
         tmp = Path(tmp)
         # Start-up: the first two-worker run spawns the processes and imports the package there.
@@ -478,6 +523,7 @@ def main(argv=None) -> int:
             # and 0 on a machine at rest, so the counts there say more about the kernel.
             chunk = grid_designs(problem, levels=levels)[problem.names].to_numpy(dtype=float)[:int(row["chunk_size"])]
             heap = {"designs": len(chunk), **_heap_effect(problem, chunk)}
+            task_cost = _dask_task_cost(chunk)
         # dask on one worker: the scheduler then has a core of its own, as on a cluster.
         configs = [(1, False, "npz"), (2, False, "npz")] + ([(2, True, "npz"), (1, True, "npz")] if args.dask
                                                             else []) + [(2, False, "csv")]
@@ -617,7 +663,7 @@ def main(argv=None) -> int:
     lines += _pair_lines("A study-sized grid", f"The same six variables at {large_levels} levels, the size of "
                          "grid a study runs (docs/cluster.md):", study_size)
     if args.dask:
-        lines += _dask_lines(warm, best, large, study_size, heap, larger, larger_dask)
+        lines += _dask_lines(warm, best, large, study_size, heap, larger, larger_dask, task_cost)
     lines += _cpu_split_lines(warm)
     (args.out / "grid.md").write_text("\n".join(lines) + "\n")
     write_json(args.out / "grid.provenance.json", provenance({"benchmark": "grid", "argv": argv}))

@@ -203,6 +203,31 @@ def _evaluate_blocks(shared, blocks, start_at: float) -> float:
     return time.perf_counter() - t0
 
 
+#: Steps of :func:`_integer_loop`: about half a second here, like the evaluation it is set against.
+INTEGER_LOOP_STEPS = 4_000_000
+
+
+def _integer_loop(start_at: float) -> float:
+    """Seconds of a loop of integer arithmetic that touches no memory beyond a few registers'
+    worth, from ``start_at`` (epoch seconds) on: on two cores at once it can lose speed only to
+    the machine (cores shared with other guests, clock), never to caches or memory bandwidth."""
+    while time.time() < start_at:
+        pass
+    t0, x = time.perf_counter(), 0
+    for _ in range(INTEGER_LOOP_STEPS):
+        x = (x * 1103515245 + 12345) & 0xFFFFFFFF
+    return time.perf_counter() - t0
+
+
+def _against_loop(evaluation: float, loop: float) -> str:
+    """The evaluation's two-core speed-up read against the integer loop's."""
+    if evaluation >= 0.97 * loop:
+        return (f"the evaluation's {evaluation:.2f}x is within 3 % of it (or above): the machine's limit, not a "
+                "contention of the evaluation's own for caches or memory.")
+    return (f"the evaluation's {evaluation:.2f}x is {evaluation / loop:.2f} of it: the rest is the evaluation's "
+            "own contention for caches or memory, or this run's noise.")
+
+
 def _compute_ceiling(problem, levels: int, chunk_size: int, repeats: int) -> pd.DataFrame:
     """What two cores give for the evaluation alone: the grid's chunks evaluated by one loky
     worker, then split between two started at the same instant, without files, assembly or
@@ -222,8 +247,14 @@ def _compute_ceiling(problem, levels: int, chunk_size: int, repeats: int) -> pd.
             one = parallel(joblib.delayed(_evaluate_blocks)(shared, blocks, 0.0) for _ in range(1))[0]
             # 0.3 s ahead: both tasks reach their workers before the start.
             two = parallel(joblib.delayed(_evaluate_blocks)(shared, blocks[i::2], time.time() + 0.3) for i in range(2))
-            rows.append({"repeat": rep + 1, "one_process_s": one, "two_processes_s": max(two)})
-            print(f"  ceiling {rep + 1}: one process {one:.3f} s, two at once {max(two):.3f} s", flush=True)
+            # The same for a loop that needs nothing from caches or memory: what the machine
+            # itself gives two processes at once.
+            loop_one = parallel(joblib.delayed(_integer_loop)(time.time() + 0.3) for _ in range(1))[0]
+            loop_two = parallel(joblib.delayed(_integer_loop)(time.time() + 0.3) for _ in range(2))
+            rows.append({"repeat": rep + 1, "one_process_s": one, "two_processes_s": max(two),
+                         "loop_one_s": loop_one, "loop_two_s": max(loop_two)})
+            print(f"  ceiling {rep + 1}: one process {one:.3f} s, two at once {max(two):.3f} s; integer loop "
+                  f"{2 * loop_one / max(loop_two):.2f}x", flush=True)
     return pd.DataFrame(rows)
 
 
@@ -578,6 +609,8 @@ def main(argv=None) -> int:
     cold = df[df["run"] == "cold-start"].iloc[0]
     startup = cold["wall_s"] - loky[loky["n_jobs"] == 2]["wall_s"].min()
     ceil_ratio = ceiling["one_process_s"].min() / ceiling["two_processes_s"].min()
+    # Each of the two loops does the one loop's work: the speed-up is twice the time ratio.
+    loop_ratio = 2 * ceiling["loop_one_s"].min() / ceiling["loop_two_s"].min()
     fastest2 = loky[loky["n_jobs"] == 2].sort_values("wall_s").iloc[0]
     fixed = fastest2["wall_s"] - fastest2["evaluate_s"]
     # Fixed costs F allowed by the target when evaluation scales at the ceiling c and takes E1 on
@@ -629,7 +662,11 @@ def main(argv=None) -> int:
         f"{ceiling['two_processes_s'].min():.3f} s, **{ceil_ratio:.2f}x** (single repeats "
         f"{(ceiling['one_process_s'] / ceiling['two_processes_s']).min():.2f}-"
         f"{(ceiling['one_process_s'] / ceiling['two_processes_s']).max():.2f}x: this machine's cores are "
-        f"shared). The grid's speed-up is {speedup / ceil_ratio:.2f} of it; at this ceiling the "
+        f"shared). A loop of integer arithmetic that needs nothing from caches or memory, run the same way, "
+        f"gets {loop_ratio:.2f}x (single repeats {(2 * ceiling['loop_one_s'] / ceiling['loop_two_s']).min():.2f}-"
+        f"{(2 * ceiling['loop_one_s'] / ceiling['loop_two_s']).max():.2f}x), what the machine gives two processes "
+        f"at once; {_against_loop(ceil_ratio, loop_ratio)} The grid's speed-up is {speedup / ceil_ratio:.2f} "
+        "of the evaluation's; at this ceiling the "
         f"{TARGET_SPEEDUP}x target leaves the run's fixed costs (set-up, assembly, saving: "
         f"{fixed:.3f} s in the fastest two-worker run) {room}.",
         f"- Per-core rate: {per_core[1]:.0f} (one worker), {per_core[2]:.0f} (two); target >= "

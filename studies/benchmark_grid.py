@@ -72,49 +72,37 @@ def _shutdown_workers():
     get_reusable_executor().shutdown(wait=True)
 
 
+def _stat_fields(path: str) -> tuple[int, int] | None:
+    """(parent pid, user + system CPU ticks) from a Linux ``/proc/.../stat`` file, or None if gone."""
+    try:
+        with open(path) as f:
+            fields = f.read().rsplit(")", 1)[1].split()
+    except OSError:
+        return None
+    return int(fields[1]), int(fields[11]) + int(fields[12])
+
+
 def _proc_stats() -> dict[int, tuple[int, int]]:
-    """pid -> (parent pid, user + system CPU ticks) of every process (Linux /proc)."""
-    out = {}
-    for entry in os.scandir("/proc"):
-        if not entry.name.isdigit():
-            continue
-        try:
-            with open(f"/proc/{entry.name}/stat") as f:
-                fields = f.read().rsplit(")", 1)[1].split()
-        except OSError:
-            continue
-        out[int(entry.name)] = (int(fields[1]), int(fields[11]) + int(fields[12]))
-    return out
+    """pid -> (parent pid, user + system CPU ticks) of every process."""
+    stats = ((int(e.name), _stat_fields(f"/proc/{e.name}/stat")) for e in os.scandir("/proc") if e.name.isdigit())
+    return {pid: st for pid, st in stats if st is not None}
 
 
-def _cpu_snapshot() -> tuple[int, int]:
-    """(CPU ticks the machine spent busy, ticks of this process and its descendants)."""
+def _machine_busy_ticks() -> int:
+    """CPU ticks the machine has spent busy (Linux /proc/stat, less idle and iowait)."""
     with open("/proc/stat") as f:
         ticks = [int(v) for v in f.readline().split()[1:9]]
-    busy = sum(ticks) - ticks[3] - ticks[4]                      # minus idle and iowait
-    stats = _proc_stats()
-    mine, frontier = 0, {os.getpid()}
-    while frontier:
-        mine += sum(stats[p][1] for p in frontier if p in stats)
-        frontier = {p for p, (ppid, _) in stats.items() if ppid in frontier}
-    return busy, mine
+    return sum(ticks) - ticks[3] - ticks[4]
 
 
 def _thread_ticks(pid: int) -> dict[int, int]:
-    """tid -> user + system CPU ticks of each live thread of ``pid`` (Linux /proc)."""
-    out = {}
+    """tid -> user + system CPU ticks of each live thread of ``pid``."""
     try:
         tids = os.listdir(f"/proc/{pid}/task")
     except OSError:
-        return out
-    for tid in tids:
-        try:
-            with open(f"/proc/{pid}/task/{tid}/stat") as f:
-                fields = f.read().rsplit(")", 1)[1].split()
-        except OSError:
-            continue
-        out[int(tid)] = int(fields[11]) + int(fields[12])
-    return out
+        return {}
+    stats = ((int(t), _stat_fields(f"/proc/{pid}/task/{t}/stat")) for t in tids)
+    return {tid: st[1] for tid, st in stats if st is not None}
 
 
 def _process_ticks() -> dict[int, tuple[int, dict[int, int]]]:
@@ -162,17 +150,18 @@ def _run(problem, levels, n_jobs, out, label, client=None, table_format="npz"):
     # them back during this one (its flusher threads would take cores from this run's workers).
     os.sync()
     load0 = os.getloadavg()
-    cpu0, ticks0 = _cpu_snapshot(), _process_ticks()
+    busy0, ticks0 = _machine_busy_ticks(), _process_ticks()
     t0 = time.perf_counter()
     res = run_grid(problem, out, levels=levels, n_jobs=n_jobs, client=client, progress=False, restart=True,
                    table_format=table_format)
     wall = time.perf_counter() - t0
-    cpu1, ticks1 = _cpu_snapshot(), _process_ticks()
+    busy1, ticks1 = _machine_busy_ticks(), _process_ticks()
     load1 = os.getloadavg()
     hz = os.sysconf("SC_CLK_TCK")
     # CPU seconds of this run's processes, and cores kept busy by everything else meanwhile.
-    cpu_s = (cpu1[1] - cpu0[1]) / hz
-    others = max(0.0, ((cpu1[0] - cpu0[0]) - (cpu1[1] - cpu0[1])) / hz / wall)
+    mine = sum(t for t, _ in ticks1.values()) - sum(t for t, _ in ticks0.values())
+    cpu_s = mine / hz
+    others = max(0.0, ((busy1 - busy0) - mine) / hz / wall)
     work = res.n_designs * len(problem.scenarios)
     row = {"run": label, "n_jobs": n_jobs, "backend": res.backend, "table": table_format,
            "designs": res.n_designs, "scenarios": len(problem.scenarios),
